@@ -1,0 +1,40 @@
+# One command each, from a fresh clone: `make demo`, `make test`.
+# The virtual environment lives in .venv/ (git-ignored); it is rebuilt when the requirements,
+# the constraints or the packaging change.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPS := $(VENV)/.deps-installed
+STAMP := $(VENV)/.installed
+SOURCES := $(wildcard rms_rate_governor/*.py config/*.yaml urdf/*.urdf launch/*.py)
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: venv demo test lint clean
+
+venv: $(STAMP)
+
+$(DEPS): requirements.txt constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	touch $(DEPS)
+
+# The package itself is installed (not editable) so that .venv/bin/ has its executables and
+# .venv/share/rms_rate_governor/ its data, as a pip user gets them; any source change reinstalls.
+$(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation --no-deps \
+		--force-reinstall .
+	rm -rf build *.egg-info
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/rms_governor_demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+lint: $(STAMP)
+	$(VENV)/bin/ament_flake8 rms_rate_governor test launch setup.py
+	$(VENV)/bin/ament_pep257 rms_rate_governor test launch
+
+clean:
+	rm -rf $(VENV) build install log demo_output *.egg-info

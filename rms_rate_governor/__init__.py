@@ -1,0 +1,1 @@
+"""Payload rate governor for zero-g manipulators (Ross and McDermott)."""

@@ -1,0 +1,164 @@
+"""
+``rms_rate_limit``: the safe-speed table of one configuration, and the paper reproduction.
+
+For a unit command along each command-frame axis it prints the estimator's maximum safe speed
+(the paper's V_max and omega_max) and the governed limit after the joint-rate and absolute caps.
+"""
+
+import argparse
+import json
+import math
+import sys
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from .governor import build_governor, Governor
+from .model import ModelError
+from .params import build_config, FT, load_yaml_parameters, ParameterError
+from .rate_limit import damped_pinv
+from .resources import data_path
+
+AXES = ('x', 'y', 'z')
+ROT_LABELS = ('roll', 'pitch', 'yaw')
+
+# Ross & McDermott, section III.B: new rate limits [ft/s for X, Y, Z; deg/s for R, P, Y].
+PAPER_CONFIGS = {1: (-90.0, 90.0, -71.0, 0.0, 0.0, 0.0),
+                 2: (-48.0, 118.0, -118.0, -26.0, -39.0, 3.0)}
+PAPER_NEW = {
+    (1, '32k'): (0.250, 0.252, 0.324, 1.372, 0.687, 0.718),
+    (1, '100k'): (0.160, 0.161, 0.207, 0.779, 0.400, 0.411),
+    (1, '250k'): (0.123, 0.124, 0.159, 0.497, 0.269, 0.267),
+    (2, '32k'): (0.361, 0.349, 0.287, 0.195, 0.502, 0.935),
+    (2, '100k'): (0.231, 0.223, 0.183, 0.112, 0.291, 0.542),
+    (2, '250k'): (0.177, 0.171, 0.141, 0.730, 0.193, 0.361),
+}
+PAYLOADS = ('32k', '100k', '250k')
+
+
+def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:
+    """
+    Return the safe speeds for unit commands along the six command-frame axes at ``q``.
+
+    :param governor: a governor with its configuration
+    :param q: joint positions [rad], ``joint_names`` order
+    """
+    q = np.asarray(q, dtype=float)
+    state = governor.arm.state(q)
+    jinv = damped_pinv(state.jacobian, governor.config.singularity_damping)
+    out: Dict[str, object] = {'joints_rad': q.tolist(), 'translation_m_s': {},
+                              'rotation_rad_s': {}, 'governed_translation_m_s': {},
+                              'governed_rotation_rad_s': {}, 'binding': {}}
+    for k in range(6):
+        direction = np.zeros(6)
+        direction[k] = 1.0
+        allowed = governor.allowed(state, jinv, direction)
+        est = allowed.estimate
+        key = AXES[k % 3]
+        if k < 3:
+            out['translation_m_s'][key] = float(est.v_max) if allowed.reason == '' else 0.0
+            out['governed_translation_m_s'][key] = allowed.scale
+        else:
+            out['rotation_rad_s'][key] = float(est.w_max) if allowed.reason == '' else 0.0
+            out['governed_rotation_rad_s'][key] = allowed.scale
+        out['binding'][('' if k < 3 else 'r') + key] = allowed.binding
+    return out
+
+
+def load_governor(config_path: Optional[str]) -> Governor:
+    """Return a governor for a parameter file (default: the bundled 32K SRMS file)."""
+    path = config_path or data_path('config', 'srms_32k.yaml')
+    return build_governor(build_config(load_yaml_parameters(path)))
+
+
+def format_table(table: Dict[str, object]) -> str:
+    """Return the human-readable table."""
+    lines = ['joints [deg]: ' + ', '.join(f'{math.degrees(x):.3f}' for x in table['joints_rad']),
+             f'{"axis":<10}{"V_max m/s":>12}{"ft/s":>9}{"governed m/s":>15}{"ft/s":>9}  bound']
+    for key in AXES:
+        v = table['translation_m_s'][key]
+        g = table['governed_translation_m_s'][key]
+        lines.append(f'{key:<10}{v:>12.5f}{v / FT:>9.4f}{g:>15.5f}{g / FT:>9.4f}  '
+                     f'{table["binding"][key]}')
+    lines.append(f'{"axis":<10}{"w_max rad/s":>12}{"deg/s":>9}{"governed rad/s":>15}'
+                 f'{"deg/s":>9}  bound')
+    for key, label in zip(AXES, ROT_LABELS):
+        w = table['rotation_rad_s'][key]
+        g = table['governed_rotation_rad_s'][key]
+        lines.append(f'{label:<10}{w:>12.6f}{math.degrees(w):>9.4f}{g:>15.6f}'
+                     f'{math.degrees(g):>9.4f}  {table["binding"]["r" + key]}')
+    return '\n'.join(lines)
+
+
+def paper_rows() -> List[Dict[str, object]]:
+    """Return the reproduction of the paper's 36 new rate limits with the bundled model."""
+    rows = []
+    for payload in PAYLOADS:
+        governor = load_governor(data_path('config', f'srms_{payload}.yaml'))
+        for config, degrees in PAPER_CONFIGS.items():
+            table = axis_table(governor, np.radians(degrees))
+            ours = [table['translation_m_s'][a] / FT for a in AXES] + \
+                   [math.degrees(table['rotation_rad_s'][a]) for a in AXES]
+            governed = [table['governed_translation_m_s'][a] / FT for a in AXES] + \
+                       [math.degrees(table['governed_rotation_rad_s'][a]) for a in AXES]
+            rows.append({'payload': payload, 'config': config,
+                         'paper': list(PAPER_NEW[(config, payload)]), 'ours': ours,
+                         'governed': governed})
+    return rows
+
+
+def format_paper(rows: List[Dict[str, object]]) -> str:
+    """Return the paper comparison as a Markdown table."""
+    head = ('| payload | config | X ft/s | Y ft/s | Z ft/s | roll deg/s | pitch deg/s | '
+            'yaw deg/s |')
+    lines = [head, '|---|---|---|---|---|---|---|---|']
+    for row in rows:
+        cells = []
+        for k, (ours, paper) in enumerate(zip(row['ours'], row['paper'])):
+            cells.append(f'{ours:.3f} / {paper:.3f} ({100.0 * (ours / paper - 1.0):+.1f} %)')
+        lines.append(f'| {row["payload"].upper()} | {row["config"]} | ' + ' | '.join(cells) +
+                     ' |')
+    return '\n'.join(lines)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``rms_rate_limit``."""
+    parser = argparse.ArgumentParser(
+        prog='rms_rate_limit',
+        description='Maximum safe speeds along each command-frame axis at one configuration.')
+    parser.add_argument('--config', help='parameter YAML (rate_governor: ros__parameters:); '
+                        'default: the bundled SRMS 32K file')
+    parser.add_argument('--joints', nargs='+', type=float, metavar='Q',
+                        help='joint positions in joint_names order [rad, or deg with --degrees]')
+    parser.add_argument('--degrees', action='store_true', help='--joints are in degrees')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--paper', action='store_true',
+                        help="compare with the paper's 36 new rate limits (bundled configs)")
+    args = parser.parse_args(argv)
+    try:
+        if args.paper:
+            rows = paper_rows()
+            print(json.dumps(rows, indent=1) if args.json else
+                  'ours / paper (difference); rotation columns: see the README\n' +
+                  format_paper(rows))
+            return 0
+        if not args.joints:
+            parser.error('--joints is required (or --paper)')
+        governor = load_governor(args.config)
+        q = np.radians(args.joints) if args.degrees else np.asarray(args.joints)
+        if len(q) != governor.arm.n:
+            parser.error(f'--joints has {len(q)} values but the arm has {governor.arm.n} '
+                         f'joints {list(governor.arm.joint_names)}')
+        table = axis_table(governor, q)
+    except (ParameterError, ModelError) as err:
+        print(f'rms_rate_limit: {err}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(format_table(table))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

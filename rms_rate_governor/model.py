@@ -1,0 +1,188 @@
+"""
+The arm's kinematics through pinocchio.
+
+:class:`ArmModel` reads a URDF, keeps only the governed joints (any other joint is locked at its
+neutral position), maps joint names to pinocchio indices and gives the Jacobian of the tool
+frame's origin relative to the base frame, expressed in the command frame.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+
+class ModelError(ValueError):
+    """The URDF or the frame and joint names do not describe a usable arm."""
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """
+    Kinematic quantities of one configuration, all that the rate limit needs.
+
+    :param jacobian: 6 x N, rows [v; w] of the tool origin relative to the base, in the command
+        frame, columns in ``joint_names`` order [m/rad, rad/rad]
+    :param tip_in_base: tool origin in the base frame [m]
+    :param rot_base_command: rotation of the command frame in the base frame
+    :param rot_tool_command: rotation of the command frame in the tool frame
+    """
+
+    jacobian: np.ndarray
+    tip_in_base: np.ndarray
+    rot_base_command: np.ndarray
+    rot_tool_command: np.ndarray
+
+
+class ArmModel:
+    """
+    A serial arm from a URDF, reduced to the governed joints.
+
+    :param urdf_xml: the URDF text
+    :param joint_names: governed joints, in the order of every per-joint array
+    :param base_frame: frame of the manipulating body (the arm's base)
+    :param tool_frame: frame whose origin is the tool tip
+    :param command_frame: frame in whose axes commands are expressed
+    """
+
+    def __init__(self, urdf_xml: str, joint_names: Sequence[str], base_frame: str,
+                 tool_frame: str, command_frame: str):
+        try:
+            full = pin.buildModelFromXML(urdf_xml)
+        except (RuntimeError, ValueError) as err:
+            raise ModelError(f'cannot parse the URDF: {err}') from err
+        names = list(joint_names)
+        if not names:
+            raise ModelError('joint_names is empty')
+        if len(set(names)) != len(names):
+            raise ModelError(f'joint_names has duplicates: {names}')
+        known = list(full.names)[1:]
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise ModelError(f'joints {missing} are not in the URDF (it has {known})')
+        locked = [full.getJointId(n) for n in known if n not in names]
+        if locked:
+            model = pin.buildReducedModel(full, locked, pin.neutral(full))
+        else:
+            model = full
+        self.model = model
+        self.data = model.createData()
+        self.joint_names = tuple(names)
+        self.idx_q = []
+        self.idx_v = []
+        self.continuous = []
+        for name in names:
+            joint = model.joints[model.getJointId(name)]
+            if joint.nv != 1:
+                raise ModelError(f'joint {name!r} has {joint.nv} degrees of freedom; '
+                                 'only one-degree-of-freedom joints can be governed')
+            self.idx_q.append(joint.idx_q)
+            self.idx_v.append(joint.idx_v)
+            self.continuous.append(joint.nq == 2)
+        self.nv_order = np.array(self.idx_v)
+        self.frames = {}
+        for label, frame in (('base_frame', base_frame), ('tool_frame', tool_frame),
+                             ('command_frame', command_frame)):
+            if not model.existFrame(frame):
+                raise ModelError(f'{label} {frame!r} is not a frame of the URDF')
+            self.frames[label] = model.getFrameId(frame)
+        self.base_id = self.frames['base_frame']
+        self.tool_id = self.frames['tool_frame']
+        self.command_id = self.frames['command_frame']
+        self.q_full = pin.neutral(model)
+        self.lower = np.array([model.lowerPositionLimit[i] for i in self.idx_q])
+        self.upper = np.array([model.upperPositionLimit[i] for i in self.idx_q])
+        for k, cont in enumerate(self.continuous):
+            if cont:
+                self.lower[k] = -math.inf
+                self.upper[k] = math.inf
+
+    @property
+    def n(self) -> int:
+        """Return the number of governed joints."""
+        return len(self.joint_names)
+
+    def configuration(self, q: np.ndarray) -> np.ndarray:
+        """
+        Return pinocchio's configuration vector for joint positions in ``joint_names`` order.
+
+        :param q: joint positions [rad or m]
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.n,):
+            raise ModelError(f'{q.shape=} but the arm has {self.n} joints')
+        full = self.q_full.copy()
+        for k, i in enumerate(self.idx_q):
+            if self.continuous[k]:
+                full[i] = math.cos(q[k])
+                full[i + 1] = math.sin(q[k])
+            else:
+                full[i] = q[k]
+        return full
+
+    def placements(self, q: np.ndarray):
+        """Return the world placements of the base, tool and command frames at ``q``."""
+        model, data = self.model, self.data
+        pin.framesForwardKinematics(model, data, self.configuration(q))
+        return (data.oMf[self.base_id].copy(), data.oMf[self.tool_id].copy(),
+                data.oMf[self.command_id].copy())
+
+    def state(self, q: np.ndarray) -> ArmState:
+        """
+        Compute the Jacobian and frame rotations at ``q``.
+
+        The relative velocity of the tool origin seen from the base is
+        ``v_t - v_b - w_b x (p_t - p_b)`` and the relative angular velocity ``w_t - w_b``
+        (world axes); both are then expressed in the command frame's axes.
+
+        :param q: joint positions in ``joint_names`` order [rad or m]
+        """
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self.configuration(q))
+        pin.updateFramePlacements(model, data)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        j_tool = pin.getFrameJacobian(model, data, self.tool_id, lwa)[:, self.nv_order]
+        j_base = pin.getFrameJacobian(model, data, self.base_id, lwa)[:, self.nv_order]
+        o_base = data.oMf[self.base_id]
+        o_tool = data.oMf[self.tool_id]
+        o_cmd = data.oMf[self.command_id]
+        lever = o_tool.translation - o_base.translation
+        rel = j_tool - j_base
+        # w_b x lever = -skew(lever) w_b
+        rel[:3] += pin.skew(lever) @ j_base[3:]
+        r_cmd_t = o_cmd.rotation.T
+        jac = np.empty_like(rel)
+        jac[:3] = r_cmd_t @ rel[:3]
+        jac[3:] = r_cmd_t @ rel[3:]
+        return ArmState(
+            jacobian=jac,
+            tip_in_base=o_base.rotation.T @ lever,
+            rot_base_command=o_base.rotation.T @ o_cmd.rotation,
+            rot_tool_command=o_tool.rotation.T @ o_cmd.rotation,
+        )
+
+    def relative_pose(self, q: np.ndarray):
+        """
+        Return the tool's position [m] and rotation relative to the base frame, in base axes.
+
+        :param q: joint positions in ``joint_names`` order [rad or m]
+        """
+        o_base, o_tool, _ = self.placements(q)
+        rel = o_base.inverse() * o_tool
+        return rel.translation.copy(), rel.rotation.copy()
+
+    def within_limits(self, q: np.ndarray) -> bool:
+        """Return True when every joint is inside its URDF position limits."""
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+
+
+def load_urdf_text(path: str) -> str:
+    """Return the text of a URDF file, with a clear error if it cannot be read."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return stream.read()
+    except OSError as err:
+        raise ModelError(f'cannot read URDF {path!r}: {err}') from err

@@ -1,0 +1,237 @@
+"""
+RateGovernorNode: the ROS 2 shell around :class:`~rms_rate_governor.governor.Governor`.
+
+It converts messages, keeps the parameter snapshot and publishes the governed command, the
+maximum safe twist and /diagnostics. All arithmetic is in the core.
+"""
+
+import math
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from .governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, zero
+from .model import ModelError
+from .params import build_config, ParameterError, PARAMETERS, SPECS
+
+_TYPES = {
+    'double': ParameterType.PARAMETER_DOUBLE,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'string': ParameterType.PARAMETER_STRING,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+    'bool': ParameterType.PARAMETER_BOOL,
+}
+# How often the command watchdog looks for a command timeout [s].
+WATCHDOG_PERIOD = 0.02
+DIAGNOSTIC_NAME = 'rate_governor: payload rate limit'
+
+
+def descriptor(spec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of one contract entry."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    frame = f' Frame: {spec.frame}.' if spec.frame else ''
+    desc = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind],
+                               description=spec.description + unit + frame,
+                               read_only=spec.read_only)
+    if spec.kind == 'double' and spec.lower is not None and spec.upper is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.lower),
+                                                        to_value=float(spec.upper), step=0.0)]
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    elif spec.kind == 'double_array' and spec.range_text():
+        desc.additional_constraints = 'every element in ' + spec.range_text()
+    return desc
+
+
+def _float(x: float) -> str:
+    return 'nan' if not math.isfinite(x) else f'{x:.6g}'
+
+
+class RateGovernorNode(Node):
+    """Govern hand-controller twists so that the brakes can always stop the payload."""
+
+    def __init__(self, **kwargs):
+        super().__init__('rate_governor', **kwargs)
+        for spec in PARAMETERS:
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
+        self.config = build_config(self._current_values())
+        self.governor = build_governor(self.config)
+        self.monitor = JointStateMonitor(self.config.joint_names,
+                                         self.config.joint_state_timeout)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.msg_type = TwistStamped if self.config.stamped else Twist
+        command_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.cmd_pub = self.create_publisher(self.msg_type, '~/cmd_out', command_qos)
+        self.limit_pub = self.create_publisher(TwistStamped, '~/max_safe_twist', command_qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.joint_sub = self.create_subscription(JointState, 'joint_states',
+                                                  self._on_joint_state,
+                                                  qos_profile_sensor_data)
+        self.cmd_sub = self.create_subscription(self.msg_type, '~/cmd_in', self._on_command,
+                                                command_qos)
+        self.last: Governed = zero(ERROR, 'no command received yet')
+        self.last_command_time = None
+        self.timed_out = True
+        self.commands = 0
+        self.last_published_level = None
+        self.watchdog = self.create_timer(WATCHDOG_PERIOD, self._watchdog)
+        self.diag_timer = self.create_timer(self.config.diagnostic_period,
+                                            self._publish_diagnostics)
+        self.get_logger().info(
+            f'governing {list(self.config.joint_names)} of {self.config.base_frame} -> '
+            f'{self.config.tool_frame} in {self.config.command_frame}, mode '
+            f'{self.config.mode}, {"TwistStamped" if self.config.stamped else "Twist"}')
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _current_values(self):
+        return {spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS}
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        values = self._current_values()
+        for param in parameters:
+            if param.name not in SPECS:
+                return SetParametersResult(successful=False,
+                                           reason=f'unknown parameter {param.name!r}')
+            values[param.name] = param.value
+        try:
+            build_config(values)
+        except ParameterError as err:
+            self.get_logger().warning(f'rejected parameter change: {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        old = self.config
+        self.config = build_config(self._current_values())
+        self.governor.config = self.config
+        self.monitor.timeout = self.config.joint_state_timeout
+        if self.config.diagnostic_period != old.diagnostic_period:
+            self.destroy_timer(self.diag_timer)
+            self.diag_timer = self.create_timer(self.config.diagnostic_period,
+                                                self._publish_diagnostics)
+        names = ', '.join(p.name for p in parameters)
+        self.get_logger().info(f'parameters changed: {names}')
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        why = self.monitor.update(msg.name, msg.position, stamp if stamp > 0.0 else None,
+                                  self._now())
+        if why:
+            self.get_logger().warning(f'dropped joint state: {why}', throttle_duration_sec=1.0)
+
+    def _on_command(self, msg) -> None:
+        twist = msg.twist if self.config.stamped else msg
+        command = (twist.linear.x, twist.linear.y, twist.linear.z,
+                   twist.angular.x, twist.angular.y, twist.angular.z)
+        now = self._now()
+        self.last_command_time = now
+        self.timed_out = False
+        self.commands += 1
+        if self.config.stamped and msg.header.frame_id and \
+                msg.header.frame_id != self.config.command_frame:
+            result = zero(ERROR, f'command in frame {msg.header.frame_id!r}, expected '
+                                 f'{self.config.command_frame!r}')
+        else:
+            q, why = self.monitor.latest(now)
+            result = self.governor.step(q, command, why)
+        self._publish(result)
+
+    def _watchdog(self) -> None:
+        if self.timed_out or self.last_command_time is None:
+            return
+        if self._now() - self.last_command_time > self.config.command_timeout:
+            self.timed_out = True
+            self._publish(zero(OK, f'no command for {self.config.command_timeout:g} s'))
+
+    def _publish(self, result: Governed) -> None:
+        stamp = self.get_clock().now().to_msg()
+        out = self.msg_type()
+        twist = out.twist if self.config.stamped else out
+        if self.config.stamped:
+            out.header.stamp = stamp
+            out.header.frame_id = self.config.command_frame
+        v = result.twist
+        twist.linear.x, twist.linear.y, twist.linear.z = float(v[0]), float(v[1]), float(v[2])
+        twist.angular.x, twist.angular.y, twist.angular.z = float(v[3]), float(v[4]), float(v[5])
+        self.cmd_pub.publish(out)
+        limit = TwistStamped()
+        limit.header.stamp = stamp
+        limit.header.frame_id = self.config.command_frame
+        m = result.max_safe
+        limit.twist.linear.x, limit.twist.linear.y, limit.twist.linear.z = (
+            float(m[0]), float(m[1]), float(m[2]))
+        limit.twist.angular.x, limit.twist.angular.y, limit.twist.angular.z = (
+            float(m[3]), float(m[4]), float(m[5]))
+        self.limit_pub.publish(limit)
+        changed = result.level != self.last.level or result.reason != self.last.reason
+        self.last = result
+        if result.level == ERROR:
+            self.get_logger().error(f'output zeroed: {result.reason}', throttle_duration_sec=1.0)
+        if changed and result.level != self.last_published_level:
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        result = self.last
+        cfg = self.config
+        status = DiagnosticStatus()
+        status.level = bytes([result.level])
+        status.name = DIAGNOSTIC_NAME
+        status.hardware_id = f'{cfg.base_frame}->{cfg.tool_frame}'
+        status.message = f'{LEVEL_NAMES[result.level]}: {result.reason}'
+        est = result.estimate
+        values = {
+            'mode': cfg.mode,
+            'reason': result.reason,
+            'scale': _float(result.scale),
+            'binding': result.binding,
+            'v_max_m_s': _float(result.v_max),
+            'w_max_rad_s': _float(result.w_max),
+            'allowed_linear_m_s': _float(math.hypot(*result.max_safe[:3])),
+            'allowed_angular_rad_s': _float(math.hypot(*result.max_safe[3:])),
+            'f_max_n': _float(est.f_max) if est else 'nan',
+            't_max_n_m': _float(est.t_max) if est else 'nan',
+            'stop_distance_m': _float(cfg.stop_distance),
+            'stop_angle_rad': _float(cfg.stop_angle),
+            'commands': str(self.commands),
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+        self.last_published_level = result.level
+
+
+def main(args=None):
+    """Run the rate governor node."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = RateGovernorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, ModelError) as err:
+        print(f'rate_governor: cannot start: {err}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

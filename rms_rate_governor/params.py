@@ -1,0 +1,359 @@
+"""
+The parameter contract: every parameter's name, type, default, unit, range and description.
+
+The node declares its parameters from :data:`PARAMETERS`; :func:`build_config` validates a full
+set of values as a whole and returns one immutable :class:`GovernorConfig`, so the governor
+never sees half an update. Defaults describe the bundled Shuttle RMS carrying the paper's
+32,000 lbm payload.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .mass import MassProperties, MassPropertiesError
+
+MODES = ('proportional', 'full_deflection', 'clip')
+
+SRMS_JOINTS = ('shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
+               'wrist_roll')
+# Brake slip torques fitted to the paper's translational tables (srms-model.md) [N m].
+SRMS_BRAKES = (805.0, 805.0, 565.0, 281.0, 281.0, 281.0)
+# SRMS coarse joint rates, PL ID 0: 1.27, 1.27, 1.78, 2.64, 2.64, 2.64 deg/s [rad/s].
+SRMS_COARSE_RATES = tuple(round(math.radians(d), 6) for d in (1.27, 1.27, 1.78, 2.64, 2.64, 2.64))
+FT = 0.3048
+LBM = 0.45359237
+
+
+def cylinder_payload(mass: float, diameter: float = 4.572, length: float = 18.288,
+                     grapple_offset: float = 2.286) -> Dict[str, Any]:
+    """
+    Return payload parameters for a homogeneous cylinder grappled on its side at the midpoint.
+
+    The cylinder's CoM lies ``grapple_offset`` along the tool x axis, its axis along tool y
+    (the paper's payloads: 15 ft diameter; the length 60 ft is srms-model.md's choice).
+
+    :param mass: [kg]
+    :param diameter: [m]
+    :param length: [m]
+    :param grapple_offset: tip to CoM [m]
+    """
+    r = diameter / 2.0
+    across = mass * (3.0 * r * r + length * length) / 12.0
+    along = mass * r * r / 2.0
+    return {'payload_mass': mass, 'payload_com': [grapple_offset, 0.0, 0.0],
+            'payload_inertia': [across, 0.0, 0.0, along, 0.0, across]}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One parameter of the contract.
+
+    :param name: ROS parameter name
+    :param kind: ``double``, ``double_array``, ``string``, ``string_array``, ``bool``
+    :param default: default value
+    :param unit: unit, or '' for dimensionless
+    :param description: what it means
+    :param lower: inclusive lower bound of a double, or of every element of a double array
+    :param upper: inclusive upper bound
+    :param read_only: structural: fixed once the node starts
+    :param choices: allowed strings
+    :param frame: the frame the value is expressed in, when it has one
+    """
+
+    name: str
+    kind: str
+    default: Any
+    unit: str
+    description: str
+    lower: Optional[float] = None
+    upper: Optional[float] = None
+    read_only: bool = False
+    choices: Optional[Tuple[str, ...]] = None
+    frame: str = ''
+
+    def range_text(self) -> str:
+        """Return the range as text for tables and descriptors."""
+        if self.choices:
+            return ' | '.join(self.choices)
+        if self.lower is None and self.upper is None:
+            return ''
+        low = '-inf' if self.lower is None else f'{self.lower:g}'
+        high = 'inf' if self.upper is None else f'{self.upper:g}'
+        return f'[{low}, {high}]'
+
+
+_PAYLOAD_32K = cylinder_payload(32000.0 * LBM)
+
+PARAMETERS: Tuple[ParamSpec, ...] = (
+    ParamSpec('urdf_file', 'string', '', '', 'Path of the arm URDF; empty: the bundled SRMS '
+              'URDF. Ignored when robot_description is set.', read_only=True),
+    ParamSpec('robot_description', 'string', '', '', 'URDF text of the arm; when set it is '
+              'used instead of urdf_file.', read_only=True),
+    ParamSpec('joint_names', 'string_array', list(SRMS_JOINTS), '', 'Governed joints, in the '
+              'order of every per-joint array; other URDF joints are locked at zero.',
+              read_only=True),
+    ParamSpec('base_frame', 'string', 'orbiter', '', 'URDF frame of the manipulating body '
+              '(the base).', read_only=True),
+    ParamSpec('tool_frame', 'string', 'ee_tip', '', 'URDF frame at the tool tip.',
+              read_only=True),
+    ParamSpec('command_frame', 'string', 'orbiter_body', '', 'URDF frame in whose axes '
+              'commands and outputs are expressed.', read_only=True),
+    ParamSpec('stamped', 'bool', False, '', 'Use geometry_msgs/TwistStamped on ~/cmd_in and '
+              '~/cmd_out instead of Twist.', read_only=True),
+    ParamSpec('mode', 'string', 'full_deflection', '', 'How the limit is applied to the '
+              'command.', choices=MODES),
+    ParamSpec('brake_torques', 'double_array', list(SRMS_BRAKES), 'N m', 'Brake slip torque '
+              'of each joint, joint_names order; >= 0, not all zero.', lower=0.0, upper=1e7),
+    ParamSpec('stop_distance', 'double', 2.0 * FT, 'm', 'Allowed tip travel after the brakes '
+              'are applied.', lower=1e-4, upper=100.0),
+    ParamSpec('stop_angle', 'double', math.radians(10.0), 'rad', 'Allowed rotation after the '
+              'brakes are applied.', lower=1e-4, upper=math.pi),
+    ParamSpec('base_mass', 'double', 220000.0 * LBM, 'kg', 'Mass of the manipulating body.',
+              lower=1e-6, upper=1e9),
+    ParamSpec('base_com', 'double_array', [1090.0 * 0.0254, 0.0, 375.0 * 0.0254], 'm',
+              'Centre of mass of the manipulating body.', frame='base_frame'),
+    ParamSpec('base_inertia', 'double_array', [1.07e6, 0.0, 0.0, 7.80e6, 0.0, 8.19e6],
+              'kg m^2', 'Inertia of the manipulating body about its CoM, '
+              '[ixx, ixy, ixz, iyy, iyz, izz].', frame='base_frame'),
+    ParamSpec('payload_mass', 'double', _PAYLOAD_32K['payload_mass'], 'kg', 'Mass of the '
+              'payload.', lower=1e-6, upper=1e9),
+    ParamSpec('payload_com', 'double_array', _PAYLOAD_32K['payload_com'], 'm', 'Centre of '
+              'mass of the payload.', frame='tool_frame'),
+    ParamSpec('payload_inertia', 'double_array', _PAYLOAD_32K['payload_inertia'], 'kg m^2',
+              'Inertia of the payload about its CoM, [ixx, ixy, ixz, iyy, iyz, izz].',
+              frame='tool_frame'),
+    ParamSpec('nominal_linear_speed', 'double', 0.153 * FT, 'm/s', 'Constant conservative '
+              "translation limit of full_deflection mode below the threshold (the paper's old "
+              'limit).', lower=0.0, upper=100.0),
+    ParamSpec('nominal_angular_speed', 'double', math.radians(0.498), 'rad/s', 'Constant '
+              'conservative rotation limit of full_deflection mode below the threshold.',
+              lower=0.0, upper=100.0),
+    ParamSpec('max_linear_speed', 'double', 2.0 * FT, 'm/s', "Absolute cap on the tip's "
+              'translation speed.', lower=1e-9, upper=100.0),
+    ParamSpec('max_angular_speed', 'double', math.radians(4.76), 'rad/s', 'Absolute cap on '
+              "the tip's rotation speed.", lower=1e-9, upper=100.0),
+    ParamSpec('joint_rate_limits', 'double_array', list(SRMS_COARSE_RATES), 'rad/s',
+              'Largest joint rate of each joint, joint_names order; the output is scaled so '
+              'that no joint exceeds it.', lower=1e-9, upper=1e3),
+    ParamSpec('linear_full_scale', 'double', 1.0, 'm/s', 'Input value of one translation axis '
+              'that means full deflection (proportional, full_deflection).', lower=1e-9,
+              upper=1e6),
+    ParamSpec('angular_full_scale', 'double', 1.0, 'rad/s', 'Input value of one rotation axis '
+              'that means full deflection (proportional, full_deflection).', lower=1e-9,
+              upper=1e6),
+    ParamSpec('full_deflection_threshold', 'double', 0.98, '', 'Deflection of any axis of a '
+              'stick at which full_deflection mode switches to the maximum safe speed.',
+              lower=0.01, upper=1.0),
+    ParamSpec('joint_state_timeout', 'double', 0.5, 's', 'Joint states older than this (by '
+              'receipt time and, when set, by stamp) zero the output.', lower=1e-3,
+              upper=60.0),
+    ParamSpec('command_timeout', 'double', 0.25, 's', 'With no command for this long one zero '
+              'twist is published.', lower=1e-3, upper=60.0),
+    ParamSpec('singularity_damping', 'double', 1e-6, '', 'Damping of the Jacobian '
+              "pseudo-inverse (in the Jacobian's units, m and 1).", lower=0.0, upper=1.0),
+    ParamSpec('direction_tolerance', 'double', 0.01, '', 'Largest relative residual '
+              '|J qdot - xi| / |xi| at which a direction counts as reachable; beyond it the '
+              'output is zero.', lower=1e-9, upper=0.5),
+    ParamSpec('diagnostic_period', 'double', 0.5, 's', 'Period of /diagnostics (a change of '
+              'level is published at once).', lower=0.01, upper=60.0),
+)
+
+SPECS: Dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+class ParameterError(ValueError):
+    """A parameter set that cannot be used; the message says which value and why."""
+
+
+@dataclass(frozen=True)
+class GovernorConfig:
+    """
+    One validated, immutable parameter snapshot. Arrays are in ``joint_names`` order.
+
+    Fields are the parameters of :data:`PARAMETERS` (numpy arrays for double arrays), plus the
+    derived ``base`` and ``payload`` :class:`~rms_rate_governor.mass.MassProperties`.
+    """
+
+    urdf_file: str
+    robot_description: str
+    joint_names: Tuple[str, ...]
+    base_frame: str
+    tool_frame: str
+    command_frame: str
+    stamped: bool
+    mode: str
+    brake_torques: np.ndarray
+    stop_distance: float
+    stop_angle: float
+    base_mass: float
+    base_com: np.ndarray
+    base_inertia: np.ndarray
+    payload_mass: float
+    payload_com: np.ndarray
+    payload_inertia: np.ndarray
+    nominal_linear_speed: float
+    nominal_angular_speed: float
+    max_linear_speed: float
+    max_angular_speed: float
+    joint_rate_limits: np.ndarray
+    linear_full_scale: float
+    angular_full_scale: float
+    full_deflection_threshold: float
+    joint_state_timeout: float
+    command_timeout: float
+    singularity_damping: float
+    direction_tolerance: float
+    diagnostic_period: float
+    base: MassProperties
+    payload: MassProperties
+
+    def as_dict(self) -> Dict[str, Any]:
+        """Return the parameter values as plain Python (lists for arrays)."""
+        out = {}
+        for spec in PARAMETERS:
+            value = getattr(self, spec.name)
+            out[spec.name] = value.tolist() if isinstance(value, np.ndarray) else (
+                list(value) if isinstance(value, tuple) else value)
+        return out
+
+
+def defaults() -> Dict[str, Any]:
+    """Return every parameter's default value."""
+    return {spec.name: (list(spec.default) if isinstance(spec.default, list) else spec.default)
+            for spec in PARAMETERS}
+
+
+def _check_value(spec: ParamSpec, value: Any) -> Any:
+    if spec.kind == 'double':
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f'{spec.name} must be a number, got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(f'{spec.name} must be finite, got {value}')
+        if spec.lower is not None and value < spec.lower:
+            raise ParameterError(f'{spec.name} = {value} [{spec.unit}] is below {spec.lower:g}')
+        if spec.upper is not None and value > spec.upper:
+            raise ParameterError(f'{spec.name} = {value} [{spec.unit}] is above {spec.upper:g}')
+        return value
+    if spec.kind == 'double_array':
+        try:
+            arr = np.array([float(v) for v in value], dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f'{spec.name} must be a list of numbers, got {value!r}')
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f'{spec.name} has non-finite values: {arr.tolist()}')
+        if spec.lower is not None and np.any(arr < spec.lower):
+            raise ParameterError(f'{spec.name} = {arr.tolist()} [{spec.unit}] has values '
+                                 f'below {spec.lower:g}')
+        if spec.upper is not None and np.any(arr > spec.upper):
+            raise ParameterError(f'{spec.name} = {arr.tolist()} [{spec.unit}] has values '
+                                 f'above {spec.upper:g}')
+        arr.setflags(write=False)
+        return arr
+    if spec.kind == 'string':
+        if not isinstance(value, str):
+            raise ParameterError(f'{spec.name} must be a string, got {value!r}')
+        if spec.choices and value not in spec.choices:
+            raise ParameterError(f'{spec.name} = {value!r} is not one of {list(spec.choices)}')
+        return value
+    if spec.kind == 'string_array':
+        if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+            raise ParameterError(f'{spec.name} must be a list of strings, got {value!r}')
+        return tuple(value)
+    if spec.kind == 'bool':
+        if not isinstance(value, bool):
+            raise ParameterError(f'{spec.name} must be true or false, got {value!r}')
+        return value
+    raise AssertionError(spec.kind)
+
+
+def build_config(values: Mapping[str, Any]) -> GovernorConfig:
+    """
+    Validate a complete or partial set of parameter values as a whole.
+
+    Missing names take their defaults; unknown names are an error (they are usually typos).
+
+    :param values: parameter name -> value
+    :raises ParameterError: with the reason, when any value or combination is invalid
+    """
+    unknown = sorted(set(values) - set(SPECS))
+    if unknown:
+        raise ParameterError(f'unknown parameters {unknown}')
+    merged = defaults()
+    merged.update(values)
+    checked = {name: _check_value(SPECS[name], merged[name]) for name in SPECS}
+    n = len(checked['joint_names'])
+    if n == 0:
+        raise ParameterError('joint_names is empty')
+    for name in ('brake_torques', 'joint_rate_limits'):
+        if checked[name].shape != (n,):
+            raise ParameterError(f'{name} has {checked[name].size} values but joint_names has '
+                                 f'{n} joints')
+    if not np.any(checked['brake_torques'] > 0.0):
+        raise ParameterError('brake_torques are all zero: no joint can stop the payload')
+    for body in ('base', 'payload'):
+        if checked[f'{body}_com'].shape != (3,):
+            raise ParameterError(f'{body}_com needs 3 values [m], got '
+                                 f'{checked[body + "_com"].size}')
+        try:
+            checked[body] = MassProperties.from_parameters(
+                body, checked[f'{body}_mass'], checked[f'{body}_com'],
+                checked[f'{body}_inertia'])
+        except MassPropertiesError as err:
+            raise ParameterError(str(err)) from err
+    return GovernorConfig(**checked)
+
+
+def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[str, Any]:
+    """
+    Read ``node_name: ros__parameters:`` from a ROS 2 parameter file.
+
+    Accepts the node name with or without a leading namespace (``/**`` and ``/ns/node`` too).
+
+    :param path: YAML file path
+    :param node_name: the node's name
+    :raises ParameterError: when the file has no parameters for the node
+    """
+    import yaml
+
+    try:
+        with open(path, encoding='utf-8') as stream:
+            doc = yaml.safe_load(stream) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ParameterError(f'cannot read {path!r}: {err}') from err
+    for key, section in doc.items():
+        leaf = str(key).rstrip('/').split('/')[-1]
+        if leaf in (node_name, '**') and isinstance(section, dict) \
+                and 'ros__parameters' in section:
+            return dict(section['ros__parameters'] or {})
+    raise ParameterError(f'{path!r} has no "{node_name}: ros__parameters:" section')
+
+
+def markdown_table(specs: Sequence[ParamSpec] = PARAMETERS) -> str:
+    """Return the README's parameter table, generated from the contract."""
+    rows = ['| name | type | default | unit | range | run time | description |',
+            '|---|---|---|---|---|---|---|']
+    for spec in specs:
+        default = spec.default
+        if isinstance(default, float):
+            default = f'{default:.6g}'
+        elif isinstance(default, list):
+            default = '[' + ', '.join(f'{v:.6g}' if isinstance(v, float) else str(v)
+                                      for v in default) + ']'
+        elif isinstance(default, bool):
+            default = str(default).lower()
+        elif default == '':
+            default = "''"
+        desc = spec.description + (f' Frame: {spec.frame}.' if spec.frame else '')
+        rows.append(f'| `{spec.name}` | {spec.kind} | {default} | {spec.unit} | '
+                    f'{spec.range_text()} | {"read-only" if spec.read_only else "yes"} | '
+                    f'{desc} |')
+    return '\n'.join(rows) + '\n'
+
+
+if __name__ == '__main__':
+    print(markdown_table(), end='')

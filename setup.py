@@ -1,0 +1,33 @@
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'rms_rate_governor'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        (os.path.join('share', package_name), ['package.xml']),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
+        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', package_name, 'urdf'), glob('urdf/*.urdf')),
+    ],
+    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    zip_safe=True,
+    maintainer='rms_rate_governor developers',
+    maintainer_email='rms-rate-governor@example.com',
+    description='Payload rate governor for zero-g manipulators (Ross and McDermott).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'rate_governor = rms_rate_governor.node:main',
+            'rms_rate_limit = rms_rate_governor.cli:main',
+            'rms_governor_demo = rms_rate_governor.demo:main',
+        ],
+    },
+)

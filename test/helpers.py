@@ -1,0 +1,91 @@
+"""Test helpers: the bundled SRMS governor, inline URDFs and a ROS probe node."""
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from rms_rate_governor.governor import build_governor
+from rms_rate_governor.params import build_config, load_yaml_parameters
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG_32K = os.path.join(REPO, 'config', 'srms_32k.yaml')
+SRMS_JOINTS = ['shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
+               'wrist_roll']
+CONFIG_1 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+CONFIG_2 = np.radians([-48.0, 118.0, -118.0, -26.0, -39.0, 3.0])
+
+
+def srms_governor(path=CONFIG_32K, **overrides):
+    """Return a core governor for a bundled config file, with parameter overrides."""
+    values = load_yaml_parameters(path)
+    values.update(overrides)
+    return build_governor(build_config(values))
+
+
+def random_reachable(arm, rng, margin=0.15, min_sigma=0.05):
+    """Return a configuration inside the limits and away from singularities."""
+    lower = np.where(np.isfinite(arm.lower), arm.lower, -math.pi)
+    upper = np.where(np.isfinite(arm.upper), arm.upper, math.pi)
+    while True:
+        q = rng.uniform(lower + margin, upper - margin)
+        sigma = np.linalg.svd(arm.state(q).jacobian, compute_uv=False)
+        if sigma[-1] > min_sigma:
+            return q
+
+
+def chain_urdf(joints, tool_xyz='0.3 0 0'):
+    """
+    Return the URDF of a serial chain: one link per joint, then a tool link.
+
+    :param joints: list of (type, axis xyz, origin xyz) per joint
+    :param tool_xyz: the tool frame's origin in the last link
+    """
+    parts = ['<robot name="chain"><link name="base"/>']
+    parent = 'base'
+    for k, (kind, axis, origin) in enumerate(joints):
+        child = f'link{k}'
+        limit = '' if kind == 'continuous' else \
+            '<limit lower="-3" upper="3" effort="1" velocity="1"/>'
+        parts.append(
+            f'<joint name="j{k}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{origin}" rpy="0 0 0"/><axis xyz="{axis}"/>{limit}</joint>'
+            f'<link name="{child}"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" '
+            f'ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>')
+        parent = child
+    parts.append(f'<joint name="tool_joint" type="fixed"><parent link="{parent}"/>'
+                 f'<child link="tool"/><origin xyz="{tool_xyz}" rpy="0 0 0"/></joint>'
+                 '<link name="tool"/></robot>')
+    return ''.join(parts)
+
+
+def venv_executable(name):
+    """Return the path of an installed executable next to this Python, or on PATH."""
+    here = os.path.join(os.path.dirname(sys.executable), name)
+    return here if os.path.exists(here) else shutil.which(name)
+
+
+def start_process(argv, env=None):
+    """Start a process whose output goes to a temporary log; return (process, log path)."""
+    log = os.path.join(os.environ.get('TMPDIR', '/tmp'),
+                       f'rms_test_{os.getpid()}_{time.monotonic_ns()}.log')
+    stream = open(log, 'w')
+    proc = subprocess.Popen(argv, stdout=stream, stderr=subprocess.STDOUT, env=env)
+    stream.close()
+    return proc, log
+
+
+def stop_process(proc, timeout=10.0):
+    """Interrupt a process (SIGINT, as Ctrl-C) and return its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode

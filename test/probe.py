@@ -1,0 +1,126 @@
+"""A ROS probe for the governor: publishes joint states and commands, records what comes back."""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from helpers import SRMS_JOINTS
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+
+def twist_tuple(msg):
+    """Return (vx, vy, vz, wx, wy, wz) of a Twist or TwistStamped."""
+    t = msg.twist if hasattr(msg, 'twist') else msg
+    return (t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z)
+
+
+def make_twist(values, stamped=False, frame='orbiter_body', stamp=None):
+    """Return a Twist (or TwistStamped) with ``values`` = (vx, vy, vz, wx, wy, wz)."""
+    msg = TwistStamped() if stamped else Twist()
+    t = msg.twist if stamped else msg
+    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in values[:3])
+    t.angular.x, t.angular.y, t.angular.z = (float(v) for v in values[3:])
+    if stamped:
+        msg.header.frame_id = frame
+        if stamp is not None:
+            msg.header.stamp = stamp
+    return msg
+
+
+class Probe:
+    """
+    Test-side node: a joint-state publisher on a timer, a command publisher, recorders.
+
+    :param context: the rclpy context
+    :param node_ns: namespace prefix of the governor's private topics ('/rate_governor')
+    :param stamped: whether the governor uses TwistStamped
+    """
+
+    def __init__(self, context, node_ns='/rate_governor', stamped=False, name='probe'):
+        self.node = rclpy.create_node(name, context=context)
+        self.stamped = stamped
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        kind = TwistStamped if stamped else Twist
+        self.js_pub = self.node.create_publisher(JointState, 'joint_states', 10)
+        self.cmd_pub = self.node.create_publisher(kind, f'{node_ns}/cmd_in', qos)
+        self.outputs = []
+        self.limits = []
+        self.diagnostics = []
+        self.node.create_subscription(kind, f'{node_ns}/cmd_out', self._on_out, qos)
+        self.node.create_subscription(TwistStamped, f'{node_ns}/max_safe_twist',
+                                      self._on_limit, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.names = list(SRMS_JOINTS)
+        self.q = None
+        self.positions_override = None
+        self.stamp_offset = 0.0
+        self.node.create_timer(0.04, self._publish_joints)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    def _on_out(self, msg):
+        self.outputs.append((time.monotonic(), twist_tuple(msg), msg))
+
+    def _on_limit(self, msg):
+        self.limits.append((time.monotonic(), twist_tuple(msg)))
+
+    def _on_diag(self, msg):
+        for status in msg.status:
+            if status.name.startswith('rate_governor'):
+                values = {kv.key: kv.value for kv in status.values}
+                self.diagnostics.append((time.monotonic(), status.level[0] if isinstance(
+                    status.level, bytes) else status.level, status.message, values))
+
+    def _publish_joints(self):
+        if self.q is None:
+            return
+        msg = JointState()
+        now = self.node.get_clock().now()
+        msg.header.stamp = (now - rclpy.duration.Duration(seconds=self.stamp_offset)).to_msg() \
+            if self.stamp_offset else now.to_msg()
+        msg.name = list(self.names)
+        msg.position = [float(x) for x in (self.positions_override or self.q)]
+        self.js_pub.publish(msg)
+
+    def spin_for(self, seconds):
+        """Spin the probe for ``seconds``."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_for(self, predicate, timeout=10.0):
+        """Spin until ``predicate()`` is true; return whether it became true."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.005)
+        return predicate()
+
+    def wait_connected(self, timeout=20.0):
+        """Wait until the governor's subscriptions and publications match the probe's."""
+        return self.wait_for(lambda: self.cmd_pub.get_subscription_count() > 0 and
+                             self.js_pub.get_subscription_count() > 0 and
+                             self.node.count_publishers(
+                                 self.cmd_pub.topic_name.replace('cmd_in', 'cmd_out')) > 0,
+                             timeout)
+
+    def command(self, values, **kwargs):
+        """Publish one command."""
+        self.cmd_pub.publish(make_twist(values, self.stamped, **kwargs))
+
+    def command_and_wait(self, values, timeout=3.0, **kwargs):
+        """Publish one command and return the next output twist (or None)."""
+        before = len(self.outputs)
+        self.command(values, **kwargs)
+        if self.wait_for(lambda: len(self.outputs) > before, timeout):
+            return self.outputs[before][1]
+        return None
+
+    def destroy(self):
+        """Destroy the probe node."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()

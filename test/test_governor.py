@@ -1,0 +1,185 @@
+"""Governor modes, safety properties and fail-safes, on the bundled SRMS."""
+
+import math
+
+from helpers import CONFIG_1, CONFIG_2, random_reachable, srms_governor, SRMS_JOINTS
+import numpy as np
+import pytest
+
+from rms_rate_governor.governor import ERROR, JointStateMonitor, OK, WARN
+from rms_rate_governor.rate_limit import damped_pinv
+
+
+UNIT_X = np.array([1.0, 0, 0, 0, 0, 0])
+
+
+def allowed_along(gov, q, twist):
+    state = gov.arm.state(q)
+    return gov.allowed(state, damped_pinv(state.jacobian, gov.config.singularity_damping),
+                       np.asarray(twist, dtype=float))
+
+
+def parallel_part(out, cmd):
+    """Every part of the output is a non-negative multiple of the command's part."""
+    for a, b in ((out[:3], cmd[:3]), (out[3:], cmd[3:])):
+        na, nb = np.linalg.norm(a), np.linalg.norm(b)
+        if na == 0.0:
+            continue
+        assert nb > 0.0
+        assert float(a @ b) == pytest.approx(na * nb, rel=1e-9)
+
+
+def test_proportional_worked_example():
+    gov = srms_governor(mode='proportional')
+    safe = allowed_along(gov, CONFIG_1, UNIT_X).scale       # 0.0762 m/s (0.250 ft/s)
+    out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])          # half deflection
+    assert safe == pytest.approx(0.250 * 0.3048, rel=0.01)
+    np.testing.assert_allclose(out.twist, [0.5 * safe, 0, 0, 0, 0, 0], rtol=1e-9)
+    np.testing.assert_allclose(out.max_safe, [safe, 0, 0, 0, 0, 0], rtol=1e-9)
+    assert out.level == OK
+    # Diagonal stick (0.3, 0.6): ||u||_inf = 0.6 of the safe speed along (1, 2, 0)/sqrt 5.
+    out = gov.step(CONFIG_1, [0.3, 0.6, 0, 0, 0, 0])
+    diag_safe = allowed_along(gov, CONFIG_1, [1.0, 2.0, 0, 0, 0, 0]).scale * math.sqrt(5.0)
+    assert np.linalg.norm(out.twist[:3]) == pytest.approx(0.6 * diag_safe, rel=1e-9)
+    parallel_part(out.twist, np.array([0.3, 0.6, 0, 0, 0, 0]))
+
+
+def test_full_deflection_worked_example():
+    gov = srms_governor(mode='full_deflection')
+    nominal = gov.config.nominal_linear_speed                # 0.153 ft/s, the old limit
+    safe = allowed_along(gov, CONFIG_1, UNIT_X).scale
+    out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(out.twist, [0.5 * nominal, 0, 0, 0, 0, 0], rtol=1e-12)
+    out = gov.step(CONFIG_1, [0.97, 0, 0, 0, 0, 0])          # below the 0.98 threshold
+    np.testing.assert_allclose(out.twist[0], 0.97 * nominal, rtol=1e-12)
+    out = gov.step(CONFIG_1, [0.99, 0, 0, 0, 0, 0])          # full deflection: the safe max
+    np.testing.assert_allclose(out.twist, [safe, 0, 0, 0, 0, 0], rtol=1e-9)
+    assert 'full deflection' in out.reason
+    # A nominal limit above the safe speed is cut to the safe speed (WARN).
+    gov = srms_governor(mode='full_deflection', nominal_linear_speed=1.0)
+    out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
+    assert out.twist[0] == pytest.approx(safe, rel=1e-9) and out.level == WARN
+
+
+def test_clip_worked_example():
+    gov = srms_governor(mode='clip')
+    safe = allowed_along(gov, CONFIG_1, UNIT_X).scale
+    slow = gov.step(CONFIG_1, [0.5 * safe, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(slow.twist, [0.5 * safe, 0, 0, 0, 0, 0], rtol=1e-12)
+    assert slow.level == OK and slow.scale == pytest.approx(1.0)
+    # 0.2 m/s in x and 0.01 rad/s in yaw, together: one scale keeps the direction.
+    cmd = np.array([0.2, 0, 0, 0, 0, 0.01])
+    fast = gov.step(CONFIG_1, cmd)
+    k = allowed_along(gov, CONFIG_1, cmd).scale
+    assert k < 1.0 and fast.level == WARN
+    np.testing.assert_allclose(fast.twist, k * cmd, rtol=1e-12)
+
+
+@pytest.mark.parametrize('mode', ['proportional', 'full_deflection', 'clip'])
+def test_output_keeps_direction_and_never_exceeds_the_safe_speed(mode):
+    gov = srms_governor(mode=mode)
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(150):
+        q = random_reachable(gov.arm, rng)
+        cmd = rng.normal(size=6) * rng.choice([0.0, 1.0], size=6)
+        cmd[:3] *= 0.1 if mode == 'clip' else 1.0
+        cmd[3:] *= 0.02 if mode == 'clip' else 1.0
+        out = gov.step(q, cmd)
+        if out.level == ERROR or not np.any(out.twist):
+            continue
+        if mode != 'clip':
+            # The stick's deflection is clipped per axis to [-1, 1] first.
+            cmd = np.concatenate((np.clip(cmd[:3] / gov.config.linear_full_scale, -1, 1),
+                                  np.clip(cmd[3:] / gov.config.angular_full_scale, -1, 1)))
+        parallel_part(out.twist, cmd)
+        # The output is allowed along its own direction: the scale that reaches the safe
+        # speed (estimator, caps, joint rates) is at least 1, to 1e-9.
+        assert allowed_along(gov, q, out.twist).scale >= 1.0 - 1e-9
+        # ... and max_safe is the fastest allowed twist along it.
+        assert allowed_along(gov, q, out.max_safe).scale == pytest.approx(1.0, rel=1e-9)
+        checked += 1
+    assert checked > 60
+
+
+@pytest.mark.parametrize('factor', [0.25, 4.0])
+def test_safe_speed_scales_as_the_square_root_of_brakes_and_stop_distance(factor):
+    base = srms_governor()
+    est0 = allowed_along(base, CONFIG_2, UNIT_X).estimate.v_max
+    brakes = srms_governor(brake_torques=list(factor * base.config.brake_torques))
+    distance = srms_governor(stop_distance=factor * base.config.stop_distance)
+    angle = srms_governor(stop_angle=factor * base.config.stop_angle)
+    assert allowed_along(brakes, CONFIG_2, UNIT_X).estimate.v_max == pytest.approx(
+        math.sqrt(factor) * est0, rel=1e-9)
+    assert allowed_along(distance, CONFIG_2, UNIT_X).estimate.v_max == pytest.approx(
+        math.sqrt(factor) * est0, rel=1e-9)
+    yaw = np.array([0, 0, 0, 0, 0, 1.0])
+    w0 = allowed_along(base, CONFIG_2, yaw).estimate.w_max
+    assert allowed_along(angle, CONFIG_2, yaw).estimate.w_max == pytest.approx(
+        math.sqrt(factor) * w0, rel=1e-9)
+
+
+def test_caps_bound_the_output():
+    gov = srms_governor(mode='clip', max_linear_speed=0.01)
+    out = gov.step(CONFIG_1, [0.05, 0, 0, 0, 0, 0])
+    assert out.twist[0] == pytest.approx(0.01, rel=1e-12) and out.binding == 'linear_cap'
+    gov = srms_governor(mode='clip')
+    out = gov.step(CONFIG_2, [0, 0, 0, 0.05, 0, 0])          # roll: joint-rate bound
+    assert out.binding == 'joint_rate'
+    rates = np.abs(damped_pinv(gov.arm.state(CONFIG_2).jacobian, 1e-6) @ out.twist)
+    assert np.max(rates / gov.config.joint_rate_limits) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_fail_safes_zero_the_output_with_a_reason():
+    gov = srms_governor()
+    for cmd, why in (([math.nan, 0, 0, 0, 0, 0], 'non-finite command'),
+                     ([0, 0, 0, 0, math.inf, 0], 'non-finite command')):
+        out = gov.step(CONFIG_1, cmd)
+        assert out.level == ERROR and why in out.reason and not np.any(out.twist)
+    out = gov.step(None, [1.0, 0, 0, 0, 0, 0], 'joint states stale')
+    assert out.level == ERROR and out.reason == 'joint states stale'
+    out = gov.step(np.array([0.0, math.nan, 0, 0, 0, 0]), [1.0, 0, 0, 0, 0, 0])
+    assert out.level == ERROR and not np.any(out.twist)
+    # Wrist yaw at 90 deg lines the roll axis up with the pitch axes: rank 5 (singular). The
+    # lost direction is not reachable.
+    singular = np.radians([-90.0, 90.0, -71.0, 0.0, 90.0, 0.0])
+    u, s, vt = np.linalg.svd(gov.arm.state(singular).jacobian)
+    assert s[-1] < 1e-9
+    out = gov.step(singular, u[:, -1] / np.max(np.abs(u[:, -1])))
+    assert out.level == ERROR and 'not reachable' in out.reason
+    assert not np.any(out.twist) and not np.any(out.max_safe)
+    # No command: zero, not an error.
+    out = gov.step(CONFIG_1, [0.0] * 6)
+    assert out.level == OK and not np.any(out.twist)
+
+
+def test_a_direction_the_brakes_cannot_resist_is_zero():
+    gov = srms_governor(mode='clip', brake_torques=[805.0, 805.0, 565.0, 0.0, 0.0, 0.0])
+    # Rotation with the wrist brakes off and the shoulder/elbow locked by the motion choice:
+    # find a command moving only wrist joints.
+    state = gov.arm.state(CONFIG_2)
+    qdot = np.array([0, 0, 0, 0.01, 0, 0])
+    out = gov.step(CONFIG_2, state.jacobian @ qdot)
+    assert out.level == ERROR and 'cannot resist' in out.reason and not np.any(out.twist)
+
+
+def test_joint_state_monitor():
+    mon = JointStateMonitor(SRMS_JOINTS, timeout=0.5)
+    assert mon.latest(0.0) == (None, 'no joint state received yet')
+    names = list(reversed(SRMS_JOINTS)) + ['gripper']
+    q = np.arange(6.0) * 0.1
+    positions = list(q[::-1]) + [9.0]
+    assert mon.update(names, positions, 10.0, now=10.0) is None
+    got, why = mon.latest(10.2)
+    np.testing.assert_allclose(got, q) and why == ''
+    assert 'stale' in mon.latest(10.6)[1]
+    assert 'lacks joints' in mon.update(names[1:], positions[1:], None, 10.7)
+    assert '7 names but 6 positions' in mon.update(names, positions[:6], None, 10.7)
+    bad = list(positions)
+    bad[2] = math.nan
+    assert 'non-finite positions' in mon.update(names, bad, None, 10.7)
+    assert 'went backward' in mon.update(names, positions, 9.9, 10.7)
+    assert 'twice' in mon.update(names + ['wrist_roll'], positions + [0.0], None, 10.7)
+    # By stamp: received now but stamped 0.7 s ago.
+    assert mon.update(names, positions, 10.1, 10.8) is None
+    assert 'stamp is 0.700 s old' in mon.latest(10.8)[1]

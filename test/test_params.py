@@ -1,0 +1,67 @@
+"""The parameter contract, the config files and the README's parameter table."""
+
+import math
+import os
+
+import pytest
+
+from rms_rate_governor.params import build_config, cylinder_payload, defaults, LBM, \
+    load_yaml_parameters, markdown_table, ParameterError, PARAMETERS, SPECS
+
+PAYLOAD_LBM = {'32k': 32000.0, '100k': 100000.0, '250k': 250000.0}
+OLD_LIMITS = {'32k': (0.153, 0.498), '100k': (0.100, 0.284), '250k': (0.071, 0.180)}
+
+
+def test_every_parameter_has_description_unit_and_range():
+    for spec in PARAMETERS:
+        assert spec.description.endswith('.'), spec.name
+        if spec.kind == 'double' and spec.name not in ('full_deflection_threshold',
+                                                       'singularity_damping',
+                                                       'direction_tolerance'):
+            assert spec.unit, spec.name
+        if spec.kind == 'double':
+            assert spec.lower is not None and spec.upper is not None, spec.name
+            assert spec.lower <= spec.default <= spec.upper, spec.name
+    build_config(defaults())
+
+
+@pytest.mark.parametrize('payload', sorted(PAYLOAD_LBM))
+def test_config_files(repo, payload):
+    values = load_yaml_parameters(os.path.join(repo, 'config', f'srms_{payload}.yaml'))
+    cfg = build_config(values)
+    expected = cylinder_payload(PAYLOAD_LBM[payload] * LBM)
+    assert cfg.payload_mass == pytest.approx(expected['payload_mass'], rel=1e-9)
+    assert cfg.payload_inertia.tolist() == pytest.approx(expected['payload_inertia'], rel=1e-6)
+    v_old, w_old = OLD_LIMITS[payload]
+    assert cfg.nominal_linear_speed == pytest.approx(v_old * 0.3048, rel=2e-5)
+    assert cfg.nominal_angular_speed == pytest.approx(math.radians(w_old), rel=1e-4)
+    assert cfg.stop_distance == pytest.approx(0.6096) and cfg.stop_angle == pytest.approx(
+        math.radians(10.0))
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'brake_torques': [0.0] * 6}, 'all zero'),
+    ({'brake_torques': [1.0] * 5}, 'has 5 values but joint_names has 6'),
+    ({'brake_torques': [1.0, -1.0, 1.0, 1.0, 1.0, 1.0]}, 'below 0'),
+    ({'stop_distance': 0.0}, 'stop_distance = 0.0 [m] is below'),
+    ({'mode': 'fast'}, "mode = 'fast' is not one of"),
+    ({'payload_mass': -3.0}, 'payload_mass'),
+    ({'payload_inertia': [1.0, 0.0, 0.0, 1.0, 0.0, 5.0]}, 'triangle inequality'),
+    ({'base_com': [0.0, 1.0]}, 'base_com needs 3 values'),
+    ({'joint_rate_limits': [0.01] * 7}, 'joint_rate_limits has 7 values'),
+    ({'stop_angle': math.nan}, 'must be finite'),
+    ({'stamped': 'yes'}, 'true or false'),
+    ({'stop_distanse': 1.0}, "unknown parameters ['stop_distanse']"),
+])
+def test_invalid_values_are_rejected_with_a_reason(change, message):
+    with pytest.raises(ParameterError, match=message.replace('[', r'\[').replace(']', r'\]')
+                       .replace('(', r'\(')):
+        build_config(change)
+
+
+def test_readme_parameter_table_is_the_contract(repo):
+    with open(os.path.join(repo, 'README.md'), encoding='utf-8') as stream:
+        readme = stream.read()
+    assert markdown_table() in readme, 'regenerate: python -m rms_rate_governor.params'
+    for name in SPECS:
+        assert f'`{name}`' in readme

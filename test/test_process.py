@@ -1,0 +1,173 @@
+"""
+The installed ``rate_governor`` executable as its own process, over real DDS.
+
+A probe in the test process publishes joint states and commands and checks what the governor
+publishes, including every fail-safe. Numbers are compared with the core's own result for the
+same input (to 1e-9 relative): the messages carry doubles.
+"""
+
+import math
+import time
+
+from helpers import CONFIG_1, CONFIG_32K, srms_governor, start_process, stop_process, \
+    venv_executable
+import numpy as np
+from probe import Probe
+import pytest
+import rclpy
+
+
+def governor_args(*params):
+    argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', CONFIG_32K]
+    for p in params:
+        argv += ['-p', p]
+    return argv
+
+
+@pytest.fixture(scope='module')
+def system():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    proc, log = start_process(governor_args('mode:=proportional'))
+    probe = Probe(ctx)
+    try:
+        assert probe.wait_connected(30.0), open(log).read()
+        yield proc, probe, log
+    finally:
+        probe.destroy()
+        code = stop_process(proc)
+        rclpy.try_shutdown(context=ctx)
+        assert code == 0, open(log).read()
+
+
+def outputs_since(probe, t0):
+    return [o for o in probe.outputs if o[0] >= t0]
+
+
+def test_no_joint_state_gives_zero_and_error(system):
+    proc, probe, log = system
+    out = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
+    assert out == (0.0,) * 6
+    assert probe.wait_for(lambda: any('no joint state received yet' in d[2]
+                                      for d in probe.diagnostics), 3.0)
+    assert [d for d in probe.diagnostics if 'no joint state' in d[2]][-1][1] == 2  # ERROR
+
+
+def test_governed_command_matches_the_core(system):
+    proc, probe, log = system
+    probe.q = list(CONFIG_1)
+    probe.spin_for(0.3)
+    core = srms_governor(mode='proportional')
+    for cmd in ([0.5, 0, 0, 0, 0, 0], [0, 0.2, -0.9, 0, 0, 0], [0.3, 0, 0, 0, 0, 0.4],
+                [0, 0, 0, 1.0, 0, 0]):
+        out = probe.command_and_wait(cmd)
+        np.testing.assert_allclose(out, core.step(CONFIG_1, cmd).twist, rtol=1e-9, atol=1e-15)
+
+
+def test_non_finite_command_gives_zero(system):
+    proc, probe, log = system
+    probe.q = list(CONFIG_1)
+    assert probe.command_and_wait([math.nan, 0, 0, 0, 0, 0]) == (0.0,) * 6
+    assert probe.command_and_wait([0.5, 0, 0, 0, 0, 0])[0] > 0.0
+
+
+def test_command_timeout_publishes_one_zero(system):
+    proc, probe, log = system
+    probe.q = list(CONFIG_1)
+    t0 = time.monotonic()
+    assert probe.command_and_wait([0.5, 0, 0, 0, 0, 0])[0] > 0.0
+    probe.spin_for(1.0)
+    after = outputs_since(probe, t0)
+    assert len(after) == 2 and after[1][1] == (0.0,) * 6
+    # the zero comes after command_timeout (0.25 s) plus at most a watchdog period or two
+    assert 0.2 <= after[1][0] - after[0][0] <= 0.4
+
+
+def command_stream(probe, seconds, cmd=(0.5, 0, 0, 0, 0, 0), period=0.04):
+    """Publish ``cmd`` every ``period`` for ``seconds`` while spinning."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        probe.command(cmd)
+        probe.spin_for(period)
+
+
+def first_zero_after(probe, t0):
+    for t, twist, _ in probe.outputs:
+        if t >= t0 and twist == (0.0,) * 6:
+            return t
+    return None
+
+
+def test_joint_state_dropout_zeroes_within_the_timeout(system):
+    proc, probe, log = system
+    probe.q = list(CONFIG_1)
+    command_stream(probe, 0.5)
+    assert probe.outputs[-1][1][0] > 0.0
+    probe.q = None
+    t_drop = time.monotonic()
+    command_stream(probe, 1.0)
+    t_zero = first_zero_after(probe, t_drop)
+    # joint_state_timeout 0.5 s; joint states every 0.04 s; commands every 0.04 s.
+    assert t_zero is not None and 0.4 <= t_zero - t_drop <= 0.62
+    assert probe.outputs[-1][1] == (0.0,) * 6
+    probe.q = list(CONFIG_1)
+    command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0
+
+
+@pytest.mark.parametrize('fault, logged', [
+    ('missing_joint', 'lacks joints'),
+    ('non_finite', 'non-finite positions'),
+    ('old_stamp', 'stamp is'),
+])
+def test_bad_joint_states_are_dropped_and_end_in_zero(system, fault, logged):
+    proc, probe, log = system
+    probe.q = list(CONFIG_1)
+    command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0
+    if fault == 'missing_joint':
+        probe.names = probe.names[:5]
+        probe.positions_override = list(CONFIG_1)[:5]
+    elif fault == 'non_finite':
+        probe.positions_override = [math.nan] + list(CONFIG_1)[1:]
+    else:
+        probe.stamp_offset = 1.0
+    try:
+        t_fault = time.monotonic()
+        command_stream(probe, 1.0)
+        t_zero = first_zero_after(probe, t_fault)
+        assert t_zero is not None and t_zero - t_fault <= 0.62
+        assert probe.outputs[-1][1] == (0.0,) * 6
+    finally:
+        probe.names = list(probe.names if len(probe.names) == 6 else
+                           probe.names + ['wrist_roll'])
+        probe.positions_override = None
+        probe.stamp_offset = 0.0
+    command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0
+    assert proc.poll() is None
+    if fault != 'old_stamp':
+        with open(log) as stream:
+            assert logged in stream.read()
+
+
+def test_stamped_twists_and_frame_check():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    proc, log = start_process(governor_args('stamped:=true', 'mode:=clip'))
+    probe = Probe(ctx, stamped=True)
+    try:
+        assert probe.wait_connected(30.0), open(log).read()
+        probe.q = list(CONFIG_1)
+        probe.spin_for(0.3)
+        out = probe.command_and_wait([0.01, 0, 0, 0, 0, 0])
+        assert out == pytest.approx((0.01, 0, 0, 0, 0, 0), rel=1e-12)
+        assert probe.outputs[-1][2].header.frame_id == 'orbiter_body'
+        assert probe.command_and_wait([0.01, 0, 0, 0, 0, 0], frame='ee_tip') == (0.0,) * 6
+        assert probe.wait_for(lambda: any("command in frame 'ee_tip'" in d[2]
+                                          for d in probe.diagnostics), 3.0)
+    finally:
+        probe.destroy()
+        code = stop_process(proc)
+        rclpy.try_shutdown(context=ctx)
+    assert code == 0, open(log).read()
