@@ -20,7 +20,7 @@ rate_governor:
     payload_com: [2.286, 0.0, 0.0]
     payload_inertia: [1323462.832634, 0.0, 0.0, 118519.059639, 0.0, 1323462.832634]
     nominal_linear_speed: 0.03048              # 0.1 ft/s [m/s]
-    nominal_angular_speed: 0.004957             # 0.284 deg/s [rad/s]
+    nominal_angular_speed: 0.00495674           # 0.284 deg/s [rad/s]
     max_linear_speed: 0.6096                   # 2.0 ft/s [m/s]
     max_angular_speed: 0.083077                # 4.76 deg/s [rad/s]
     # SRMS coarse joint rates 1.27, 1.27, 1.78, 2.64, 2.64, 2.64 deg/s [rad/s].

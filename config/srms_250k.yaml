@@ -19,8 +19,8 @@ rate_governor:
     payload_mass: 113398.0925
     payload_com: [2.286, 0.0, 0.0]
     payload_inertia: [3308657.081584, 0.0, 0.0, 296297.649097, 0.0, 3308657.081584]
-    nominal_linear_speed: 0.021641              # 0.071 ft/s [m/s]
-    nominal_angular_speed: 0.003142             # 0.18 deg/s [rad/s]
+    nominal_linear_speed: 0.0216408             # 0.071 ft/s [m/s]
+    nominal_angular_speed: 0.00314159           # 0.18 deg/s [rad/s]
     max_linear_speed: 0.6096                   # 2.0 ft/s [m/s]
     max_angular_speed: 0.083077                # 4.76 deg/s [rad/s]
     # SRMS coarse joint rates 1.27, 1.27, 1.78, 2.64, 2.64, 2.64 deg/s [rad/s].

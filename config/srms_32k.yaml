@@ -19,8 +19,8 @@ rate_governor:
     payload_mass: 14514.95584
     payload_com: [2.286, 0.0, 0.0]
     payload_inertia: [423508.106443, 0.0, 0.0, 37926.099084, 0.0, 423508.106443]
-    nominal_linear_speed: 0.046634              # 0.153 ft/s [m/s]
-    nominal_angular_speed: 0.008692             # 0.498 deg/s [rad/s]
+    nominal_linear_speed: 0.0466344             # 0.153 ft/s [m/s]
+    nominal_angular_speed: 0.00869174           # 0.498 deg/s [rad/s]
     max_linear_speed: 0.6096                   # 2.0 ft/s [m/s]
     max_angular_speed: 0.083077                # 4.76 deg/s [rad/s]
     # SRMS coarse joint rates 1.27, 1.27, 1.78, 2.64, 2.64, 2.64 deg/s [rad/s].

@@ -33,8 +33,8 @@ def test_config_files(repo, payload):
     assert cfg.payload_mass == pytest.approx(expected['payload_mass'], rel=1e-9)
     assert cfg.payload_inertia.tolist() == pytest.approx(expected['payload_inertia'], rel=1e-6)
     v_old, w_old = OLD_LIMITS[payload]
-    assert cfg.nominal_linear_speed == pytest.approx(v_old * 0.3048, rel=2e-5)
-    assert cfg.nominal_angular_speed == pytest.approx(math.radians(w_old), rel=1e-4)
+    assert cfg.nominal_linear_speed == pytest.approx(v_old * 0.3048, rel=1e-6)
+    assert cfg.nominal_angular_speed == pytest.approx(math.radians(w_old), rel=2e-6)
     assert cfg.stop_distance == pytest.approx(0.6096) and cfg.stop_angle == pytest.approx(
         math.radians(10.0))
 

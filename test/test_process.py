@@ -107,6 +107,7 @@ def test_joint_state_dropout_zeroes_within_the_timeout(system):
     t_drop = time.monotonic()
     command_stream(probe, 1.0)
     t_zero = first_zero_after(probe, t_drop)
+    print(f'joint-state dropout to zero output: {t_zero - t_drop:.3f} s')
     # joint_state_timeout 0.5 s; joint states every 0.04 s; commands every 0.04 s.
     assert t_zero is not None and 0.4 <= t_zero - t_drop <= 0.62
     assert probe.outputs[-1][1] == (0.0,) * 6
