@@ -2,7 +2,8 @@
 
 import math
 
-from helpers import CONFIG_1, CONFIG_2, random_reachable, srms_governor, SRMS_JOINTS
+from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, srms_governor, \
+    SRMS_JOINTS
 import numpy as np
 import pytest
 
@@ -183,3 +184,51 @@ def test_joint_state_monitor():
     # By stamp: received now but stamped 0.7 s ago.
     assert mon.update(names, positions, 10.1, 10.8) is None
     assert 'stamp is 0.700 s old' in mon.latest(10.8)[1]
+
+
+def chain_governor(joints, **overrides):
+    """Return a governor for an inline chain with every per-joint array sized to it."""
+    from rms_rate_governor.governor import Governor
+    from rms_rate_governor.model import ArmModel
+    from rms_rate_governor.params import build_config
+
+    n = len(joints)
+    names = [f'j{k}' for k in range(n)]
+    cfg = build_config(dict(joint_names=names, base_frame='base', tool_frame='tool',
+                            command_frame='base', brake_torques=[100.0] * n,
+                            joint_rate_limits=[1.0] * n, base_mass=1000.0,
+                            base_com=[0.0, 0.0, 0.0], mode='clip', **overrides))
+    return Governor(ArmModel(chain_urdf(joints), names, 'base', 'tool', 'base'), cfg)
+
+
+def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
+    seven = chain_governor([('revolute', '0 0 1', '0 0 0'), ('revolute', '0 1 0', '0 0 0.3'),
+                            ('revolute', '1 0 0', '0 0 0'), ('revolute', '0 1 0', '0.8 0 0'),
+                            ('revolute', '1 0 0', '0.7 0 0'), ('revolute', '0 1 0', '0 0 0'),
+                            ('revolute', '1 0 0', '0.1 0 0')])
+    q7 = np.array([0.2, 0.5, 0.1, -1.0, 0.3, 0.6, 0.1])
+    cmd = np.array([0.01, -0.02, 0.005, 0.0, 0.0, 0.0])
+    out = seven.step(q7, cmd)
+    assert out.level != ERROR and np.any(out.twist)
+    parallel_part(out.twist, cmd)
+    # least-norm joint rates: J qdot = xi with qdot in the row space of J
+    jac = seven.arm.state(q7).jacobian
+    qdot = out.estimate.joint_rates
+    np.testing.assert_allclose(jac @ qdot, out.twist / np.linalg.norm(out.twist) *
+                               np.linalg.norm(jac @ qdot), atol=1e-9)
+    np.testing.assert_allclose(qdot, np.linalg.pinv(jac) @ (jac @ qdot), atol=1e-9)
+    # Five joints: reachable twists get a speed, the others zero.
+    five = chain_governor([('revolute', '0 0 1', '0 0 0'), ('revolute', '0 1 0', '0 0 0.3'),
+                           ('revolute', '0 1 0', '0.8 0 0'), ('revolute', '0 1 0', '0.7 0 0'),
+                           ('revolute', '1 0 0', '0.1 0 0')])
+    q5 = np.array([0.3, 0.4, -0.8, 0.5, 0.2])
+    jac5 = five.arm.state(q5).jacobian
+    lost = np.linalg.svd(jac5)[0][:, -1] * 0.01
+    # A pure translation orthogonal to the lost direction is in the image of J.
+    v = np.cross(lost[:3], [0.0, 0.0, 1.0])
+    reachable = np.concatenate((0.01 * v / np.linalg.norm(v), np.zeros(3)))
+    out = five.step(q5, reachable)
+    assert out.level != ERROR and np.any(out.twist)
+    parallel_part(out.twist, reachable)
+    out = five.step(q5, lost)
+    assert out.level == ERROR and 'not reachable' in out.reason
