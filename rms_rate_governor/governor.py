@@ -173,7 +173,7 @@ class Governor:
             return zero(ERROR, first.reason)
         if cfg.mode == 'clip':
             return self._finish(cmd, cmd, first, first, 'clipped' if first.scale < 1 else '')
-        candidate, request, why = self._mode_candidate(cmd, first)
+        candidate, request, why = self._mode_candidate(cmd, first.scale * intent)
         if not np.any(candidate):
             return zero(OK, 'no motion commanded')
         if _parallel(candidate, intent):
@@ -187,22 +187,26 @@ class Governor:
         return self._finish(candidate, request, first, second, why)
 
     def _mode_candidate(self, cmd: np.ndarray,
-                        first: Allowed) -> Tuple[np.ndarray, np.ndarray, str]:
-        """Return the mode's output before the final check, what it asked for, and a note."""
+                        fastest: np.ndarray) -> Tuple[np.ndarray, np.ndarray, str]:
+        """
+        Return the mode's output before the final check, what it asked for, and a note.
+
+        :param cmd: the command as received
+        :param fastest: the fastest allowed twist along the stick's direction; its two parts'
+            lengths are each stick's maximum safe speed
+        """
         cfg = self.config
-        est = first.estimate
         u_lin = np.clip(cmd[:3] / cfg.linear_full_scale, -1.0, 1.0)
         u_ang = np.clip(cmd[3:] / cfg.angular_full_scale, -1.0, 1.0)
         parts, asked, notes = [], [], []
-        for u, safe, cap, nominal, label in (
-                (u_lin, est.v_max, cfg.max_linear_speed, cfg.nominal_linear_speed, 'linear'),
-                (u_ang, est.w_max, cfg.max_angular_speed, cfg.nominal_angular_speed, 'angular')):
+        for u, top, nominal, label in (
+                (u_lin, _norm3(fastest[:3]), cfg.nominal_linear_speed, 'linear'),
+                (u_ang, _norm3(fastest[3:]), cfg.nominal_angular_speed, 'angular')):
             size = _norm3(u)
             if size == 0.0:
                 parts.append(np.zeros(3))
                 asked.append(np.zeros(3))
                 continue
-            top = min(safe, cap)
             deflection = float(np.max(np.abs(u)))
             if cfg.mode == 'proportional':
                 part = u * (deflection * top / size)
