@@ -15,10 +15,12 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-from .governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, zero
+from .governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
+    urdf_text, zero
 from .model import ModelError
 from .params import build_config, ParameterError, PARAMETERS, SPECS
 
@@ -73,6 +75,12 @@ class RateGovernorNode(Node):
         self.cmd_pub = self.create_publisher(self.msg_type, '~/cmd_out', command_qos)
         self.limit_pub = self.create_publisher(TwistStamped, '~/max_safe_twist', command_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.description_pub = None
+        if self.config.publish_robot_description:
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.description_pub = self.create_publisher(String, 'robot_description', latched)
+            self.description_pub.publish(String(data=urdf_text(self.config)))
         self.joint_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state,
                                                   qos_profile_sensor_data)
@@ -145,7 +153,9 @@ class RateGovernorNode(Node):
         else:
             q, why = self.monitor.latest(now)
             result = self.governor.step(q, command, why)
-        self._publish(result)
+        stamp = msg.header.stamp if self.config.stamped else None
+        self._publish(result, stamp if stamp is not None and (stamp.sec or stamp.nanosec)
+                      else None)
 
     def _watchdog(self) -> None:
         if self.timed_out or self.last_command_time is None:
@@ -154,8 +164,10 @@ class RateGovernorNode(Node):
             self.timed_out = True
             self._publish(zero(OK, f'no command for {self.config.command_timeout:g} s'))
 
-    def _publish(self, result: Governed) -> None:
-        stamp = self.get_clock().now().to_msg()
+    def _publish(self, result: Governed, stamp=None) -> None:
+        """Publish an output and its limit, stamped with the command's stamp or now."""
+        if stamp is None:
+            stamp = self.get_clock().now().to_msg()
         out = self.msg_type()
         twist = out.twist if self.config.stamped else out
         if self.config.stamped:

@@ -104,6 +104,9 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               'commands and outputs are expressed.', read_only=True),
     ParamSpec('stamped', 'bool', False, '', 'Use geometry_msgs/TwistStamped on ~/cmd_in and '
               '~/cmd_out instead of Twist.', read_only=True),
+    ParamSpec('publish_robot_description', 'bool', False, '', 'Publish the URDF in use on '
+              'robot_description (std_msgs/String, transient local), for graphs without a '
+              'robot_state_publisher.', read_only=True),
     ParamSpec('mode', 'string', 'full_deflection', '', 'How the limit is applied to the '
               'command.', choices=MODES),
     ParamSpec('brake_torques', 'double_array', list(SRMS_BRAKES), 'N m', 'Brake slip torque '
@@ -185,6 +188,7 @@ class GovernorConfig:
     tool_frame: str
     command_frame: str
     stamped: bool
+    publish_robot_description: bool
     mode: str
     brake_torques: np.ndarray
     stop_distance: float

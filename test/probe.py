@@ -48,6 +48,7 @@ class Probe:
         self.cmd_pub = self.node.create_publisher(kind, f'{node_ns}/cmd_in', qos)
         self.outputs = []
         self.limits = []
+        self.limit_msgs = []
         self.diagnostics = []
         self.node.create_subscription(kind, f'{node_ns}/cmd_out', self._on_out, qos)
         self.node.create_subscription(TwistStamped, f'{node_ns}/max_safe_twist',
@@ -66,6 +67,7 @@ class Probe:
 
     def _on_limit(self, msg):
         self.limits.append((time.monotonic(), twist_tuple(msg)))
+        self.limit_msgs.append(msg)
 
     def _on_diag(self, msg):
         for status in msg.status:

@@ -1,6 +1,7 @@
 """The node in-process with real rclpy: overrides, set_parameters, governed commands."""
 
 import math
+import time
 
 from helpers import CONFIG_1, srms_governor
 import numpy as np
@@ -34,6 +35,31 @@ def test_parameter_overrides_and_descriptors(context):
         assert '[m]' in desc.description and desc.floating_point_range[0].step == 0.0
         assert node.describe_parameter('joint_names').read_only
     finally:
+        node.destroy_node()
+
+
+def test_publishes_its_urdf_as_robot_description(context):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    node = make_node(context, publish_robot_description=True)
+    listener = rclpy.create_node('description_listener', context=context)
+    got = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    # subscribed after the publication: transient local delivers it anyway
+    listener.create_subscription(String, 'robot_description', lambda m: got.append(m.data),
+                                 latched)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    try:
+        end = time.monotonic() + 5.0
+        while not got and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert got and '<robot name="srms">' in got[0]
+    finally:
+        executor.remove_node(listener)
+        listener.destroy_node()
         node.destroy_node()
 
 

@@ -9,6 +9,7 @@ same input (to 1e-9 relative): the messages carry doubles.
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from helpers import CONFIG_1, CONFIG_32K, srms_governor, start_process, stop_process, \
     venv_executable
 import numpy as np
@@ -164,6 +165,12 @@ def test_stamped_twists_and_frame_check():
         out = probe.command_and_wait([0.01, 0, 0, 0, 0, 0])
         assert out == pytest.approx((0.01, 0, 0, 0, 0, 0), rel=1e-12)
         assert probe.outputs[-1][2].header.frame_id == 'orbiter_body'
+        # a stamped command's stamp is carried to its output and its max_safe_twist
+        stamp = Time(sec=1234, nanosec=5678)
+        out = probe.command_and_wait([0.01, 0, 0, 0, 0, 0], stamp=stamp)
+        assert probe.outputs[-1][2].header.stamp == stamp
+        assert probe.wait_for(lambda: probe.limit_msgs and
+                              probe.limit_msgs[-1].header.stamp == stamp, 3.0)
         assert probe.command_and_wait([0.01, 0, 0, 0, 0, 0], frame='ee_tip') == (0.0,) * 6
         assert probe.wait_for(lambda: any("command in frame 'ee_tip'" in d[2]
                                           for d in probe.diagnostics), 3.0)
