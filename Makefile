@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS := $(VENV)/.deps-installed
 STAMP := $(VENV)/.installed
-SOURCES := $(wildcard rms_rate_governor/*.py config/*.yaml urdf/*.urdf launch/*.py)
+SOURCES := $(wildcard rms_rate_governor/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: venv demo test lint clean

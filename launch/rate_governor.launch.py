@@ -1,8 +1,8 @@
 """
-Launch the rate governor with a parameter file, and publish its URDF as robot_description.
+Launch the rate governor with a parameter file; it publishes its URDF as robot_description.
 
 Arguments: ``config`` (default: the bundled SRMS 32K file), ``mode`` (empty: the file's),
-``namespace``, ``use_sim_time``, ``urdf`` (default: the bundled SRMS URDF).
+``namespace``, ``use_sim_time``, ``urdf`` (empty: the bundled SRMS URDF), ``stamped``.
 """
 
 import os
@@ -14,30 +14,24 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
-def _nodes(context):
+def governor_node(context, **extra):
+    """Return the rate_governor Node action for the launch arguments in ``context``."""
+    from rms_rate_governor.launch_support import governor_overrides
+
     config = LaunchConfiguration('config').perform(context)
-    mode = LaunchConfiguration('mode').perform(context)
-    urdf = LaunchConfiguration('urdf').perform(context)
-    sim = LaunchConfiguration('use_sim_time').perform(context).lower() in ('true', '1')
-    namespace = LaunchConfiguration('namespace').perform(context)
-    with open(urdf, encoding='utf-8') as stream:
-        description = stream.read()
-    overrides = {'use_sim_time': sim, 'urdf_file': urdf}
-    if mode:
-        overrides['mode'] = mode
-    return [
-        Node(package='robot_state_publisher', executable='robot_state_publisher',
-             namespace=namespace, output='screen',
-             parameters=[{'robot_description': description, 'use_sim_time': sim}]),
-        Node(package='rms_rate_governor', executable='rate_governor', name='rate_governor',
-             namespace=namespace, output='screen', parameters=[config, overrides]),
-    ]
+    overrides = governor_overrides(LaunchConfiguration('mode').perform(context),
+                                   LaunchConfiguration('use_sim_time').perform(context),
+                                   LaunchConfiguration('urdf').perform(context),
+                                   LaunchConfiguration('stamped').perform(context))
+    return Node(package='rms_rate_governor', executable='rate_governor', name='rate_governor',
+                namespace=LaunchConfiguration('namespace').perform(context), output='screen',
+                parameters=[config, overrides], **extra)
 
 
-def generate_launch_description():
-    """Return the launch description."""
+def declare_arguments():
+    """Return the launch arguments of the governor."""
     share = get_package_share_directory('rms_rate_governor')
-    return LaunchDescription([
+    return [
         DeclareLaunchArgument('config', default_value=os.path.join(share, 'config',
                                                                    'srms_32k.yaml'),
                               description='rate_governor parameter file'),
@@ -45,9 +39,17 @@ def generate_launch_description():
                               description='proportional | full_deflection | clip; empty: the '
                                           "config file's"),
         DeclareLaunchArgument('namespace', default_value='', description='namespace'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='use /clock'),
-        DeclareLaunchArgument('urdf', default_value=os.path.join(share, 'urdf', 'srms.urdf'),
-                              description='arm URDF, also published as robot_description'),
-        OpaqueFunction(function=_nodes),
+        DeclareLaunchArgument('use_sim_time', default_value='false', description='use /clock'),
+        DeclareLaunchArgument('urdf', default_value='',
+                              description='arm URDF; empty: the bundled SRMS URDF'),
+        DeclareLaunchArgument('stamped', default_value='',
+                              description='TwistStamped in and out: true | false; empty: the '
+                                          "config file's"),
+    ]
+
+
+def generate_launch_description():
+    """Return the launch description."""
+    return LaunchDescription(declare_arguments() + [
+        OpaqueFunction(function=lambda context: [governor_node(context)]),
     ])

@@ -1,0 +1,71 @@
+"""
+The logic of the launch files, as plain functions that the tests run without ``launch``.
+
+The launch files in ``launch/`` only turn launch arguments into these calls' inputs.
+"""
+
+from typing import Dict, List
+
+# The bundled bags' hand-controller topic.
+HAND_CONTROLLER_TOPIC = '/hand_controller/twist'
+
+
+def _ns(namespace: str) -> str:
+    return '/' + namespace.strip('/') if namespace.strip('/') else ''
+
+
+def _true(text: str) -> bool:
+    return text.strip().lower() in ('true', '1', 'yes')
+
+
+def governor_overrides(mode: str, use_sim_time: str, urdf: str,
+                       stamped: str = '') -> Dict[str, object]:
+    """
+    Return the parameter overrides the launch arguments give the governor.
+
+    :param mode: '' (keep the config file's) or a mode name
+    :param use_sim_time: 'true' or 'false' (any case), or '1' / '0'
+    :param urdf: '' (the bundled URDF) or a path
+    :param stamped: '' (keep the config file's), or 'true' / 'false'
+    """
+    overrides: Dict[str, object] = {
+        'use_sim_time': _true(use_sim_time),
+        'publish_robot_description': True,
+    }
+    if stamped:
+        overrides['stamped'] = _true(stamped)
+    if mode:
+        overrides['mode'] = mode
+    if urdf:
+        overrides['urdf_file'] = urdf
+    return overrides
+
+
+def governor_topics(namespace: str = '') -> Dict[str, str]:
+    """Return the governor's topic names under ``namespace``."""
+    ns = _ns(namespace)
+    return {'cmd_in': f'{ns}/rate_governor/cmd_in', 'cmd_out': f'{ns}/rate_governor/cmd_out',
+            'max_safe_twist': f'{ns}/rate_governor/max_safe_twist',
+            'joint_states': f'{ns}/joint_states', 'diagnostics': '/diagnostics'}
+
+
+def replay_arguments(bag: str, output: str, rate: str, namespace: str = '',
+                     command_topic: str = HAND_CONTROLLER_TOPIC) -> List[str]:
+    """
+    Return the ``rms_bag_replay`` command line that feeds the governor and records it.
+
+    :param bag: the bag to play
+    :param output: the bag to record ('' for none)
+    :param rate: playback rate factor
+    :param namespace: the governor's namespace
+    :param command_topic: the bag's hand-controller topic
+    """
+    topics = governor_topics(namespace)
+    args = [bag, '--rate', str(float(rate)), '--clock',
+            '--remap', f'{command_topic}:={topics["cmd_in"]}']
+    if topics['joint_states'] != '/joint_states':
+        args += ['--remap', f'/joint_states:={topics["joint_states"]}']
+    if output:
+        args += ['--record', output, '--topics', topics['joint_states'], topics['cmd_in'],
+                 topics['cmd_out'], topics['max_safe_twist'], topics['diagnostics']]
+    return args

@@ -1,0 +1,238 @@
+"""
+Bag replays through the governor, with the processes started directly.
+
+The same scenarios as ``test_replay_launch.py`` (which needs launch_testing): ``rate_governor``
+and ``rms_bag_replay`` run as separate processes over DDS, the governor on the bag's time, and
+the assertions are made from the recorded bag.
+"""
+
+import os
+import subprocess
+import time
+
+from helpers import CONFIG_32K, srms_governor, start_process, stop_process, venv_executable
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from replay_checks import change_effect, matches, mode_law_violations, pairs, \
+    recomputed_safe
+from rms_rate_governor import bag_gen
+from rms_rate_governor.launch_support import replay_arguments
+from rms_rate_governor.report import analyse, load
+from rosgraph_msgs.msg import Clock
+
+BAGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'bags')
+SESSION = os.path.join(BAGS, 'srms_32k_session')
+FAULTS = os.path.join(BAGS, 'faults')
+# The mid-run change: at this bag time the brakes become four times stronger (2x the speed).
+CHANGE_AT = 30.0
+BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
+
+
+def governor_argv(*params):
+    argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', CONFIG_32K,
+            '-p', 'use_sim_time:=true', '-p', 'stamped:=true']
+    for item in params:
+        argv += ['-p', item]
+    return argv
+
+
+def replay_argv(bag, output, rate):
+    return [venv_executable('rms_bag_replay'), *replay_arguments(bag, output, str(rate))]
+
+
+def run(bag, output, rate, params=(), during=None):
+    """Run governor + replay; call ``during(governor_proc)`` while the replay plays."""
+    governor, gov_log = start_process(governor_argv(*params))
+    replay, replay_log = start_process(replay_argv(bag, output, rate))
+    try:
+        if during:
+            during(governor)
+        replay.wait(timeout=240)
+    finally:
+        if replay.poll() is None:
+            replay.kill()
+        code = stop_process(governor)
+    with open(gov_log) as stream:
+        gov_text = stream.read()
+    with open(replay_log) as stream:
+        replay_text = stream.read()
+    assert replay.returncode == 0, replay_text
+    assert code == 0, gov_text
+    return load(output), gov_text
+
+
+def change_brakes_at(bag_time):
+    """Return a ``during`` hook: at ``bag_time`` on /clock, make the brakes 4x stronger."""
+    def hook(governor):
+        ctx = rclpy.context.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node('replay_test_parameters', context=ctx)
+        latest = []
+        node.create_subscription(Clock, '/clock', lambda m: latest.append(
+            m.clock.sec + m.clock.nanosec * 1e-9), 10)
+        client = AsyncParameterClient(node, 'rate_governor')
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        target = bag_gen.T0_NS * 1e-9 + bag_time
+        try:
+            deadline = time.monotonic() + 120
+            while not (latest and latest[-1] >= target) and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+            assert latest and latest[-1] >= target, 'the bag clock never reached the change'
+            assert client.wait_for_services(10.0)
+            future = client.set_parameters([Parameter('brake_torques',
+                                                      value=[4.0 * b for b in BRAKES])])
+            executor.spin_until_future_complete(future, timeout_sec=10.0)
+            assert future.result().results[0].successful
+            hook.changed_at = latest[-1] - bag_gen.T0_NS * 1e-9
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+    return hook
+
+
+@pytest.fixture(scope='module')
+def session_full(tmp_path_factory):
+    hook = change_brakes_at(CHANGE_AT)
+    data, log = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_full'), 2.0,
+                    during=hook)
+    return data, analyse(data), hook.changed_at
+
+
+def test_session_full_deflection_never_above_the_safe_speed(session_full):
+    data, report, _ = session_full
+    assert report['above_safe'] == 0
+    # every command answered, plus one zero at the command timeout after the last
+    assert report['commands'] == 1525 and report['outputs'] in (1525, 1526)
+    assert report['limits'] == report['outputs']
+    assert report['duration_s'] >= 60.0
+
+
+def test_session_full_deflection_law(session_full):
+    data, _, _ = session_full
+    bad, checked = mode_law_violations(data, srms_governor(mode='full_deflection'))
+    assert checked > 900 and not bad, bad[:3]
+
+
+def test_parameter_change_mid_run_takes_effect(session_full):
+    data, _, changed_at = session_full
+    assert abs(changed_at - CHANGE_AT) < 0.2
+    early, late, wrong = change_effect(
+        data, srms_governor(), srms_governor(brake_torques=[4.0 * b for b in BRAKES]),
+        changed_at, bag_gen.T0_NS)
+    assert not wrong, wrong[:3]
+    assert early > 200 and late > 200
+
+
+@pytest.fixture(scope='module')
+def session_proportional(tmp_path_factory):
+    data, _ = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_prop'), 2.0,
+                  params=('mode:=proportional',))
+    return data, analyse(data)
+
+
+def test_session_proportional(session_proportional):
+    data, report = session_proportional
+    assert report['above_safe'] == 0
+    bad, checked = mode_law_violations(data, srms_governor(mode='proportional'))
+    assert checked > 900 and not bad, bad[:3]
+    # the published safe speed is the core's, recomputed from the recorded joint states
+    safe = recomputed_safe(data, srms_governor())
+    published = np.linalg.norm(data['max_safe'], axis=1)
+    checked = [(p, s) for p, s in zip(published, safe) if s]
+    assert len(checked) > 900
+    assert all(matches(p, s) for p, s in checked)
+
+
+@pytest.fixture(scope='module')
+def faults(tmp_path_factory):
+    data, log = run(FAULTS, str(tmp_path_factory.mktemp('rec') / 'faults'), 1.0)
+    return data, analyse(data), log
+
+
+def bag_time(data, t):
+    return t + (data['start_ns'] - bag_gen.T0_NS) * 1e-9
+
+
+def first_zero_after(data, t0):
+    for t, out in zip(data['cmd_out_t'], data['cmd_out']):
+        if bag_time(data, t) > t0 and not np.any(out):
+            return bag_time(data, t)
+    return None
+
+
+def test_faults_dropout_zeroes_within_0_6_s(faults):
+    data, report, _ = faults
+    assert report['above_safe'] == 0
+    (dropout,) = report['dropouts']
+    assert dropout['gap_s'] >= 1.4
+    assert dropout['to_zero_s'] is not None and dropout['to_zero_s'] <= 0.6
+
+
+def test_faults_missing_joint_and_recovery(faults):
+    data, _, log = faults
+    start, end = bag_gen.MISSING_JOINT
+    zero = first_zero_after(data, start - 0.04)
+    assert zero is not None and zero - start <= 0.6
+    t = np.array([bag_time(data, x) for x in data['cmd_out_t']])
+    during = (t > start + 0.6) & (t < end)
+    assert np.any(during) and not np.any(data['cmd_out'][during])
+    resumed = (t > end + 0.1) & (t < end + 1.0)
+    assert np.any(data['cmd_out'][resumed])
+    assert 'lacks joints' in log and 'went backward' in log and 'non-finite positions' in log
+
+
+def test_faults_non_finite_commands_give_zero(faults):
+    data, _, log = faults
+    before_burst = [p for p, t in zip(pairs(data), data['cmd_in_t'])
+                    if bag_time(data, t) < bag_gen.BURST[0]]
+    bad = [(c, o) for c, o, _ in before_burst if not np.all(np.isfinite(c))]
+    assert len(bad) == 3 and all(not np.any(o) for _, o in bad)
+    assert 'non-finite command' in log
+
+
+def test_faults_burst_survived(faults):
+    data, report, _ = faults
+    t = np.array([bag_time(data, x) for x in data['cmd_out_t']])
+    in_burst = (t >= bag_gen.BURST[0]) & (t < bag_gen.BURST[1] + 0.05)
+    assert np.sum(in_burst) >= 100
+    after = t > bag_gen.BURST[1] + 0.5
+    assert np.sum(after) > 150 and np.any(data['cmd_out'][after])
+    print(f'burst: {report["commands"]} commands recorded, {report["outputs"]} outputs')
+
+
+def test_sqlite3_bag_replays(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rms_rate_governor.bags import read_bag, TYPESTORE
+
+    bag = tmp_path / 'session_head_sqlite3'
+    writer = Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3)
+    writer.open()
+    conns = {}
+    for msg in read_bag(SESSION):
+        if msg.timestamp - bag_gen.T0_NS > 4e9:
+            break
+        if msg.topic not in conns:
+            conns[msg.topic] = writer.add_connection(msg.topic, msg.msgtype,
+                                                     typestore=TYPESTORE)
+        writer.write(conns[msg.topic], msg.timestamp, msg.data)
+    writer.close()
+    data, _ = run(str(bag), str(tmp_path / 'rec'), 1.0)
+    report = analyse(data)
+    assert report['commands'] == 100 and report['outputs'] >= 100 and report['above_safe'] == 0
+    assert np.max(np.abs(data['cmd_out'][:, 0])) > 0.04
+
+
+def test_replay_errors_are_clear(tmp_path):
+    out = subprocess.run([venv_executable('rms_bag_replay'), SESSION, '--record',
+                          str(tmp_path / 'x')], capture_output=True, text=True, timeout=60,
+                         check=False)
+    assert out.returncode == 2 and '--record needs --topics' in out.stderr
+    out = subprocess.run([venv_executable('rms_bag_replay'), SESSION, '--wait-timeout', '1'],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 1 and 'without subscribers' in out.stderr
