@@ -34,6 +34,7 @@ setup(
             'rms_bag_replay = rms_rate_governor.replay:main',
             'rms_bag_report = rms_rate_governor.report:main',
             'rms_make_bags = rms_rate_governor.bag_gen:main',
+            'rms_brake_sim = rms_rate_governor.sim_cli:main',
         ],
     },
 )

@@ -34,6 +34,17 @@ PAPER_NEW = {
     (2, '250k'): (0.177, 0.171, 0.141, 0.730, 0.193, 0.361),
 }
 PAYLOADS = ('32k', '100k', '250k')
+# The paper's old limits [ft/s, deg/s] and its measured stopping distances and angles at the
+# new rates [ft, deg] (section III.B; * = over the 2 ft criterion).
+PAPER_OLD = {'32k': (0.153, 0.498), '100k': (0.100, 0.284), '250k': (0.071, 0.180)}
+PAPER_TRAVEL = {
+    (1, '32k'): (0.990, 0.354, 2.365, 2.027, 3.417, 3.177),
+    (1, '100k'): (0.749, 0.223, 2.362, 1.907, 3.497, 3.000),
+    (1, '250k'): (0.624, 0.228, 2.225, 2.037, 3.690, 2.770),
+    (2, '32k'): (1.445, 1.364, 0.975, 0.101, 0.229, 0.445),
+    (2, '100k'): (1.283, 1.215, 0.874, 0.101, 0.229, 0.435),
+    (2, '250k'): (1.161, 1.101, 0.831, 1.206, 0.232, 0.444),
+}
 
 
 def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:

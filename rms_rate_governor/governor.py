@@ -8,7 +8,7 @@ absolute cap forbids. When the governor cannot vouch for a speed the output is z
 reason says why.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Optional, Sequence, Tuple
 
@@ -17,6 +17,7 @@ import numpy as np
 from .model import ArmModel, ArmState
 from .params import GovernorConfig
 from .rate_limit import damped_pinv, Estimate, estimate
+from .rigid_stop import delayed_speed, FloatingChain, predict_stop
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -95,6 +96,8 @@ class Governor:
     def __init__(self, arm: ArmModel, config: GovernorConfig):
         self.arm = arm
         self.config = config
+        self._chain = None
+        self._chain_key = None
 
     def allowed(self, state: ArmState, jinv: np.ndarray, direction: np.ndarray) -> Allowed:
         """
@@ -113,21 +116,17 @@ class Governor:
             return Allowed(0.0, est, 'estimator',
                            f'direction not reachable at this configuration (residual '
                            f'{est.residual:.3g} > {cfg.direction_tolerance:g}: singular)')
-        bounds = []
         v_norm, w_norm = _norm3(direction[:3]), _norm3(direction[3:])
+        if cfg.estimator == 'rigid_stop':
+            est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
+        else:
+            est, why = self._paper_scale(est, v_norm, w_norm)
+        if why:
+            return Allowed(0.0, est, 'estimator', why)
+        bounds = [(est.scale_limit, 'estimator')]
         if v_norm > 0.0:
-            if not est.v_max > 0.0:
-                return Allowed(0.0, est, 'estimator',
-                               f'the brakes cannot resist translation along the command '
-                               f'(F_max = {est.f_max:.4g} N)')
-            bounds.append((est.v_max / v_norm, 'estimator'))
             bounds.append((cfg.max_linear_speed / v_norm, 'linear_cap'))
         if w_norm > 0.0:
-            if not est.w_max > 0.0:
-                return Allowed(0.0, est, 'estimator',
-                               f'the brakes cannot resist rotation about the command '
-                               f'(T_max = {est.t_max:.4g} N m)')
-            bounds.append((est.w_max / w_norm, 'estimator'))
             bounds.append((cfg.max_angular_speed / w_norm, 'angular_cap'))
         rates = np.abs(est.joint_rates)
         moving = rates > 0.0
@@ -136,6 +135,44 @@ class Governor:
                            'joint_rate'))
         scale, binding = min(bounds)
         return Allowed(scale, est, binding, '')
+
+    def _paper_scale(self, est: Estimate, v_norm: float, w_norm: float):
+        """Return the paper's estimate with its allowed scale (delay and margin), or why not."""
+        cfg = self.config
+        scales = []
+        for norm, top, limit, what in (
+                (v_norm, est.v_max, cfg.stop_distance,
+                 f'translation along the command (F_max = {est.f_max:.4g} N)'),
+                (w_norm, est.w_max, cfg.stop_angle,
+                 f'rotation about the command (T_max = {est.t_max:.4g} N m)')):
+            if norm == 0.0:
+                continue
+            if not top > 0.0:
+                return est, f'the brakes cannot resist {what}'
+            # the paper's travel grows as (speed / V_max)^2 limit
+            scales.append(delayed_speed(limit * (norm / top) ** 2, limit, cfg.brake_delay, norm))
+        return replace(est, scale_limit=cfg.speed_margin * min(scales)), ''
+
+    def _rigid_stop(self, state: ArmState, direction: np.ndarray, est: Estimate,
+                    v_norm: float, w_norm: float):
+        """Return the ``rigid_stop`` estimate with its allowed scale, or why not."""
+        cfg = self.config
+        if self._chain is None or self._chain_key != (id(cfg.base), id(cfg.payload)):
+            self._chain = FloatingChain(urdf_text(cfg), self.arm, cfg.base, cfg.payload)
+            self._chain_key = (id(cfg.base), id(cfg.payload))
+        h = self._chain.joint_inertia(state.q)
+        stop = predict_stop(h, state.jacobian, cfg.brake_torques, est.joint_rates)
+        if not stop.stopped:
+            return replace(est, stop=stop), 'rigid_stop found no stop along the command'
+        # in this model the travel grows exactly as the square of the speed
+        scale = min(delayed_speed(stop.distance, cfg.stop_distance, cfg.brake_delay, v_norm),
+                    delayed_speed(stop.angle, cfg.stop_angle, cfg.brake_delay, w_norm))
+        if not math.isfinite(scale):
+            return replace(est, stop=stop), 'rigid_stop predicts no motion along the command'
+        scale *= cfg.speed_margin
+        return replace(est, scale_limit=scale, stop=stop,
+                       v_max=scale * v_norm if v_norm > 0.0 else math.nan,
+                       w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''
 
     def step(self, q: Optional[np.ndarray], command: Sequence[float],
              q_reason: str = '') -> Governed:

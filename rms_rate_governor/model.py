@@ -8,7 +8,7 @@ frame's origin relative to the base frame, expressed in the command frame.
 
 from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -28,12 +28,14 @@ class ArmState:
     :param tip_in_base: tool origin in the base frame [m]
     :param rot_base_command: rotation of the command frame in the base frame
     :param rot_tool_command: rotation of the command frame in the tool frame
+    :param q: the joint positions [rad or m]
     """
 
     jacobian: np.ndarray
     tip_in_base: np.ndarray
     rot_base_command: np.ndarray
     rot_tool_command: np.ndarray
+    q: Optional[np.ndarray] = None
 
 
 class ArmModel:
@@ -161,6 +163,7 @@ class ArmModel:
             tip_in_base=o_base.rotation.T @ lever,
             rot_base_command=o_base.rotation.T @ o_cmd.rotation,
             rot_tool_command=o_tool.rotation.T @ o_cmd.rotation,
+            q=np.array(q, dtype=float),
         )
 
     def relative_pose(self, q: np.ndarray):

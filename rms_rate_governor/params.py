@@ -16,6 +16,7 @@ import numpy as np
 from .mass import MassProperties, MassPropertiesError
 
 MODES = ('proportional', 'full_deflection', 'clip')
+ESTIMATORS = ('paper', 'rigid_stop')
 
 SRMS_JOINTS = ('shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
                'wrist_roll')
@@ -109,6 +110,13 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               'robot_state_publisher.', read_only=True),
     ParamSpec('mode', 'string', 'full_deflection', '', 'How the limit is applied to the '
               'command.', choices=MODES),
+    ParamSpec('estimator', 'string', 'paper', '', 'How the safe speed is estimated: the '
+              "paper's two-body ramp, or rigid_stop, the braked stop of the whole chain.",
+              choices=ESTIMATORS),
+    ParamSpec('brake_delay', 'double', 0.0, 's', 'Time from the stop decision to brake '
+              'engagement, during which the tool keeps its speed.', lower=0.0, upper=10.0),
+    ParamSpec('speed_margin', 'double', 1.0, '', 'Factor on the estimated safe speed (1: '
+              'none); travel scales with its square.', lower=1e-3, upper=1.0),
     ParamSpec('brake_torques', 'double_array', list(SRMS_BRAKES), 'N m', 'Brake slip torque '
               'of each joint, joint_names order; >= 0, not all zero.', lower=0.0, upper=1e7),
     ParamSpec('stop_distance', 'double', 2.0 * FT, 'm', 'Allowed tip travel after the brakes '
@@ -190,6 +198,9 @@ class GovernorConfig:
     stamped: bool
     publish_robot_description: bool
     mode: str
+    estimator: str
+    brake_delay: float
+    speed_margin: float
     brake_torques: np.ndarray
     stop_distance: float
     stop_angle: float

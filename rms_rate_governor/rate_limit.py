@@ -46,6 +46,9 @@ class Estimate:
     :param t_end_angular: stop time of the rotational ramp [s]
     :param v_max: maximum safe translational speed along ``v_hat`` [m/s]
     :param w_max: maximum safe rotational speed about ``w_hat`` [rad/s]
+    :param scale_limit: the largest multiple of the twist the estimator allows, both limits,
+        brake delay and speed margin included (filled in by the governor)
+    :param stop: the ``rigid_stop`` prediction at unit scale, when that estimator ran
     """
 
     joint_rates: np.ndarray
@@ -60,6 +63,8 @@ class Estimate:
     t_end_angular: float
     v_max: float
     w_max: float
+    scale_limit: float = math.nan
+    stop: object = None
 
 
 def damped_pinv(jac: np.ndarray, damping: float) -> np.ndarray:

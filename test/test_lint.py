@@ -7,7 +7,8 @@ from ament_pep257.main import main as pep257_main
 from helpers import REPO
 
 
-PATHS = [os.path.join(REPO, p) for p in ('rms_rate_governor', 'test', 'launch', 'setup.py')]
+PATHS = [os.path.join(REPO, p) for p in ('rms_rate_governor', 'test', 'launch', 'bench',
+                                         'setup.py')]
 
 
 def test_flake8():

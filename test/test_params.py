@@ -17,7 +17,8 @@ def test_every_parameter_has_description_unit_and_range():
         assert spec.description.endswith('.'), spec.name
         if spec.kind == 'double' and spec.name not in ('full_deflection_threshold',
                                                        'singularity_damping',
-                                                       'direction_tolerance'):
+                                                       'direction_tolerance',
+                                                       'speed_margin'):
             assert spec.unit, spec.name
         if spec.kind == 'double':
             assert spec.lower is not None and spec.upper is not None, spec.name

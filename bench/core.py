@@ -1,0 +1,72 @@
+"""
+Core cost per command: the full Governor.step (Jacobian, estimator, mode) on random commands.
+
+Prints a table and one JSON object. Usage: ``.venv/bin/python bench/core.py [--n 10000]``.
+Never run by the tests: it measures, it does not assert.
+"""
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from rms_rate_governor.governor import build_governor
+from rms_rate_governor.params import build_config, load_yaml_parameters
+from rms_rate_governor.resources import data_path
+
+
+def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
+    """Return ``n`` configurations inside the limits and away from singularities."""
+    lower = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
+    upper = np.where(np.isfinite(arm.upper), arm.upper, np.pi) - margin
+    out = []
+    while len(out) < n:
+        q = rng.uniform(lower, upper)
+        if np.linalg.svd(arm.state(q).jacobian, compute_uv=False)[-1] > min_sigma:
+            out.append(q)
+    return out
+
+
+def measure(estimator, n, seed):
+    """Return the per-command times [us] of ``n`` steps with random q and commands."""
+    values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
+    values.update(estimator=estimator, mode='proportional')
+    governor = build_governor(build_config(values))
+    rng = np.random.default_rng(seed)
+    qs = random_configurations(governor.arm, rng, n)
+    commands = rng.uniform(-1.0, 1.0, (n, 6)) * rng.integers(0, 2, (n, 6))
+    commands[~np.any(commands, axis=1), 0] = 0.5
+    governor.step(qs[0], commands[0])
+    times = np.empty(n)
+    for k in range(n):
+        start = time.perf_counter()
+        governor.step(qs[k], commands[k])
+        times[k] = time.perf_counter() - start
+    return times * 1e6
+
+
+def main(argv=None):
+    """Run the benchmark."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--n', type=int, default=10000)
+    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--estimators', nargs='+', default=['paper', 'rigid_stop'])
+    args = parser.parse_args(argv)
+    result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
+                          'cpus': os.cpu_count()}, 'n': args.n}
+    print(f'{"estimator":<12}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
+    for name in args.estimators:
+        t = measure(name, args.n, args.seed)
+        result[f'core_{name}_median_us'] = float(np.median(t))
+        result[f'core_{name}_p99_us'] = float(np.percentile(t, 99))
+        print(f'{name:<12}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}{np.mean(t):>12.1f}')
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

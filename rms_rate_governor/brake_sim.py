@@ -1,0 +1,326 @@
+"""
+The braking simulator: the governed speed as initial condition, the brakes on, the travel.
+
+An independent check of the governor, on MuJoCo. The model comes from the same URDF (MuJoCo's
+own URDF importer) and parameter files as the governor: the base body free-floating with its
+mass properties, the arm's links with the URDF's, the payload attached at the tool frame with
+its mass properties, zero gravity, no contacts. Each joint's brake is dry friction
+(``frictionloss`` = brake torque) made Coulomb-hard by MuJoCo's no-slip solver.
+
+The initial state is the paper's frame F: the tool's twist relative to the base equals the
+command and the total momentum is zero (the base velocity is solved from the mass matrix). The
+brakes act from t = 0 (or after ``brake_delay``) and the run ends when every joint rate has
+stayed below ``stop_rate``. Travel is measured as the paper did: the Euclidean distance of the
+tool origin, relative to the base, from where it was at t = 0, and the eigen-angle of the
+tool's attitude change relative to the base (both the largest over the run).
+
+Nothing here uses the governor's estimator; only the speed under test comes from the governor.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import List, Optional, Sequence, Tuple
+
+import mujoco
+import numpy as np
+
+from .params import GovernorConfig
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """
+    Solver and stress settings.
+
+    :param timestep: [s]; halving it changes the travel by less than 0.5 % (tested)
+    :param noslip_iterations: no-slip passes that make the dry friction Coulomb-hard
+    :param stop_rate: the run ends when every joint rate is below this [rad/s] ...
+    :param stop_hold: ... for this long [s]. Rigid runs are checked every 10 steps (the
+        largest travel is reached at rest, where sampling loses nothing); runs with compliance
+        or a delay every step.
+    :param max_time: longest run [s]
+    :param brake_delay: brakes engage this long after t = 0 [s]
+    :param compliance: torsional stiffness between each brake and its link [N m/rad]; None:
+        rigid. The brake side gets ``armature`` inertia, the spring a damping of
+        ``compliance * compliance_damping_time``. The run then ends when every brake has held
+        for ``compliance_hold``, since the links may go on swinging on their springs; the
+        travel is the largest excursion until then.
+    :param armature: rotor-side inertia of each joint with compliance [kg m^2]; the time step
+        is cut to ``0.2 sqrt(armature / compliance)`` if that is smaller
+    :param compliance_damping_time: stiffness-proportional damping of the springs [s]
+    :param compliance_hold: how long every brake must hold to end a compliant run [s]
+    """
+
+    timestep: float = 1e-3
+    noslip_iterations: int = 10
+    stop_rate: float = 1e-6
+    stop_hold: float = 0.05
+    max_time: float = 120.0
+    brake_delay: float = 0.0
+    compliance: Optional[float] = None
+    armature: float = 10.0
+    compliance_damping_time: float = 0.005
+    compliance_hold: float = 10.0
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """
+    One braked stop.
+
+    :param travel: largest tool-origin distance from its start, relative to the base [m]
+    :param angle: largest eigen-angle of the tool's attitude change relative to the base [rad]
+    :param final_travel: the same at the end [m]
+    :param final_angle: the same at the end [rad]
+    :param stop_time: when the joints came to rest [s]
+    :param momentum: |total linear momentum| at t = 0 [kg m/s] (0 in frame F)
+    :param stopped: False when ``max_time`` ran out first
+    """
+
+    travel: float
+    angle: float
+    final_travel: float
+    final_angle: float
+    stop_time: float
+    momentum: float
+    stopped: bool
+
+
+def _rotation_angle(rot: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, (float(np.trace(rot)) - 1.0) / 2.0)))
+
+
+def _set_scalar(joint, name: str, value: float) -> None:
+    """Set a joint attribute that newer MuJoCo versions hold as a coefficient array."""
+    current = getattr(joint, name)
+    if np.ndim(current):
+        coefficients = np.zeros(np.shape(current))
+        coefficients.flat[0] = value
+        setattr(joint, name, coefficients)
+    else:
+        setattr(joint, name, value)
+
+
+def _set_inertial(body, mass: float, com, inertia: np.ndarray) -> None:
+    body.mass = float(mass)
+    body.ipos = [float(x) for x in com]
+    body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1],
+                        inertia[0, 2], inertia[1, 2]]
+    body.explicitinertial = True
+
+
+class BrakeSim:
+    """
+    A MuJoCo model of base, arm and payload with braked joints.
+
+    :param config: the governor's configuration (URDF, joints, frames, brakes, masses)
+    :param urdf_xml: the URDF text
+    :param options: solver and stress settings
+    """
+
+    def __init__(self, config: GovernorConfig, urdf_xml: str, options: SimOptions = SimOptions()):
+        self.config = config
+        self.options = options
+        spec = mujoco.MjSpec.from_string(urdf_xml)
+        spec.compiler.fusestatic = False
+        spec.compiler.discardvisual = True
+        spec.option.gravity = [0.0, 0.0, 0.0]
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        timestep = options.timestep
+        if options.compliance is not None:
+            # the springs' rotor-side mode is explicit in MuJoCo: keep omega dt <= 0.2
+            timestep = min(timestep, 0.2 * math.sqrt(options.armature / options.compliance))
+        self.timestep = timestep
+        spec.option.timestep = timestep
+        spec.option.noslip_iterations = options.noslip_iterations
+        base = spec.body(config.base_frame)
+        if base is None or base.parent.name != 'world':
+            raise ValueError(f'base_frame {config.base_frame!r} must be the URDF root link')
+        base.add_freejoint()
+        _set_inertial(base, config.base.mass, config.base.com, config.base.inertia)
+        tool = spec.body(config.tool_frame)
+        payload = tool.add_body(name='rms_payload')
+        _set_inertial(payload, config.payload.mass, config.payload.com, config.payload.inertia)
+        self.brake_dofs: List[str] = []
+        for name, torque in zip(config.joint_names, config.brake_torques):
+            joint = spec.joint(name)
+            if joint is None:
+                raise ValueError(f'joint {name!r} is not in the URDF')
+            joint.limited = 0
+            joint.frictionloss = float(torque)
+            self.brake_dofs.append(name)
+            if options.compliance is not None:
+                # the brake side (rotor inertia, friction) in series with a spring to the link
+                joint.armature = options.armature
+                spring = joint.parent.add_joint(name=f'{name}_compliance',
+                                                type=mujoco.mjtJoint.mjJNT_HINGE,
+                                                axis=list(joint.axis), pos=list(joint.pos))
+                _set_scalar(spring, 'stiffness', float(options.compliance))
+                _set_scalar(spring, 'damping',
+                            float(options.compliance) * options.compliance_damping_time)
+        for name in {j.name for j in spec.joints} - set(config.joint_names) - {''}:
+            if name.endswith('_compliance'):
+                continue
+            raise ValueError(f'URDF joint {name!r} is not governed; the simulator needs every '
+                             'moving joint in joint_names')
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.base_id = m.body(config.base_frame).id
+        self.tool_id = m.body(config.tool_frame).id
+        self.command_id = m.body(config.command_frame).id
+        self.arm_dofs = np.array([m.jnt_dofadr[m.joint(n).id] for n in config.joint_names])
+        self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in config.joint_names])
+        self.spring_dofs = np.array([m.jnt_dofadr[m.joint(f'{n}_compliance').id]
+                                     for n in config.joint_names]) \
+            if options.compliance is not None else np.zeros(0, dtype=int)
+        self.friction = m.dof_frictionloss.copy()
+
+    def _relative(self) -> Tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        rot_b = d.xmat[self.base_id].reshape(3, 3)
+        rel_p = rot_b.T @ (d.xpos[self.tool_id] - d.xpos[self.base_id])
+        rel_r = rot_b.T @ d.xmat[self.tool_id].reshape(3, 3)
+        return rel_p, rel_r
+
+    def set_configuration(self, q: Sequence[float]) -> None:
+        """Put the arm at ``q`` (joint_names order) at rest."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.arm_qpos] = np.asarray(q, dtype=float)
+        mujoco.mj_forward(m, d)
+
+    def tool_jacobian(self) -> np.ndarray:
+        """Return the 6 x N Jacobian of the tool relative to the base, in command axes."""
+        m, d = self.model, self.data
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jacBody(m, d, jp, jr, self.tool_id)
+        rot_c = d.xmat[self.command_id].reshape(3, 3)
+        dofs = self.arm_dofs
+        # with compliance the springs start unwound: the links move with the brake side
+        return np.vstack((rot_c.T @ jp[:, dofs], rot_c.T @ jr[:, dofs]))
+
+    def frame_f_velocity(self, twist: Sequence[float]) -> Tuple[np.ndarray, float]:
+        """
+        Return qvel for frame F: the tool's relative twist = ``twist``, total momentum zero.
+
+        :returns: (qvel, |linear momentum| after the solve)
+        """
+        m, d = self.model, self.data
+        jac = self.tool_jacobian()
+        qdot, *_ = np.linalg.lstsq(jac, np.asarray(twist, dtype=float), rcond=None)
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        qvel = np.zeros(m.nv)
+        qvel[self.arm_dofs] = qdot
+        # free joint: dofs 0..5; with the rest given, zero generalized momentum of the base's
+        # dofs is zero total linear momentum and zero angular momentum
+        rest = np.setdiff1d(np.arange(m.nv), np.arange(6))
+        qvel[:6] = np.linalg.solve(full[:6, :6], -full[:6, rest] @ qvel[rest])
+        momentum = np.linalg.norm((full @ qvel)[:3])
+        return qvel, float(momentum)
+
+    def run(self, q: Sequence[float], twist: Sequence[float]) -> SimResult:
+        """
+        Start at ``q`` with the tool moving at ``twist`` relative to the base, brake, measure.
+
+        :param q: joint positions [rad], joint_names order
+        :param twist: ``[v; w]`` in the command frame [m/s, rad/s]
+        """
+        opts = self.options
+        m, d = self.model, self.data
+        self.set_configuration(q)
+        qvel, momentum = self.frame_f_velocity(twist)
+        d.qvel[:] = qvel
+        m.dof_frictionloss[:] = 0.0 if opts.brake_delay > 0.0 else self.friction
+        mujoco.mj_forward(m, d)
+        p0, r0 = self._relative()
+        travel = angle = 0.0
+        rest_since = None
+        steps_max = int(opts.max_time / self.timestep)
+        watched = self.arm_dofs
+        hold = opts.stop_hold
+        if opts.compliance is not None:
+            hold = max(hold, opts.compliance_hold)
+        braking = opts.brake_delay <= 0.0
+        stopped = False
+        chunk = 1 if opts.compliance is not None or opts.brake_delay > 0.0 else 10
+        for _ in range(0, steps_max, chunk):
+            mujoco.mj_step(m, d, chunk)
+            if not braking and d.time >= opts.brake_delay - 1e-12:
+                m.dof_frictionloss[:] = self.friction
+                braking = True
+            p, r = self._relative()
+            travel = max(travel, float(np.linalg.norm(p - p0)))
+            angle = max(angle, _rotation_angle(r0.T @ r))
+            if braking and np.max(np.abs(d.qvel[watched])) < opts.stop_rate:
+                if rest_since is None:
+                    rest_since = d.time
+                elif d.time - rest_since >= hold:
+                    stopped = True
+                    break
+            else:
+                rest_since = None
+        p, r = self._relative()
+        m.dof_frictionloss[:] = self.friction
+        return SimResult(travel=travel, angle=angle,
+                         final_travel=float(np.linalg.norm(p - p0)),
+                         final_angle=_rotation_angle(r0.T @ r), stop_time=float(d.time),
+                         momentum=momentum, stopped=stopped)
+
+    def ratio(self, q, twist, distance_limit: float, angle_limit: float,
+              measure: str = 'both') -> Tuple[float, SimResult]:
+        """
+        Return the travel as a fraction of its limit (the larger of the two), and the run.
+
+        :param measure: ``distance``, ``angle`` or ``both``
+        """
+        result = self.run(q, twist)
+        parts = []
+        if measure in ('distance', 'both'):
+            parts.append(result.travel / distance_limit)
+        if measure in ('angle', 'both'):
+            parts.append(result.angle / angle_limit)
+        return max(parts), result
+
+    def true_max(self, q, direction, distance_limit: float, angle_limit: float,
+                 measure: str = 'both', guess: float = 0.0, rel_tol: float = 1e-3,
+                 max_runs: int = 30) -> Tuple[float, int]:
+        """
+        Return the speed along ``direction`` at which the travel reaches its limit.
+
+        Bisection between a speed that stays within the limit and one that does not. The
+        bracket starts around the guess that ``travel ~ speed^2`` gives from one run.
+
+        :param direction: a twist direction (its length is the unit of the result)
+        :param guess: a first speed [multiples of ``direction``]; 0: one unit
+        :returns: (speed [multiples of ``direction``], number of runs)
+        """
+        direction = np.asarray(direction, dtype=float)
+        s0 = guess if guess > 0.0 else 1.0
+        r0, _ = self.ratio(q, s0 * direction, distance_limit, angle_limit, measure)
+        runs = 1
+        if r0 <= 0.0:
+            raise ValueError('no travel at all: the direction does not move the tool')
+        centre = s0 / math.sqrt(r0)
+        lo, hi = centre * 0.99, centre * 1.01
+        r_lo, _ = self.ratio(q, lo * direction, distance_limit, angle_limit, measure)
+        r_hi, _ = self.ratio(q, hi * direction, distance_limit, angle_limit, measure)
+        runs += 2
+        while r_lo > 1.0 and runs < max_runs:
+            hi, lo = lo, lo * 0.9
+            r_lo, _ = self.ratio(q, lo * direction, distance_limit, angle_limit, measure)
+            runs += 1
+        while r_hi <= 1.0 and runs < max_runs:
+            lo, hi = hi, hi * 1.1
+            r_hi, _ = self.ratio(q, hi * direction, distance_limit, angle_limit, measure)
+            runs += 1
+        while (hi - lo) > rel_tol * hi and runs < max_runs:
+            mid = 0.5 * (lo + hi)
+            r_mid, _ = self.ratio(q, mid * direction, distance_limit, angle_limit, measure)
+            runs += 1
+            if r_mid > 1.0:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi), runs
