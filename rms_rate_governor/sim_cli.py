@@ -67,10 +67,11 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
     allowed = governor.allowed(state, damped_pinv(state.jacobian, cfg.singularity_damping),
                                direction)
     axis = case['axis']
+    kind = case.get('kind') or ('rotation' if axis in AXES[3:] else 'translation')
     # both limits hold for every command (a translation's stop also turns the tool)
     measure = 'both'
-    turning = axis in AXES[3:] or axis == 'rotation'
-    limit = cfg.stop_angle if turning else None if axis == 'combined' else cfg.stop_distance
+    turning = kind == 'rotation'
+    limit = cfg.stop_angle if turning else None if kind == 'combined' else cfg.stop_distance
     started = time.perf_counter()
     # the estimator's own speed: what is under test (the governed limit adds the caps)
     est = allowed.estimate
@@ -92,6 +93,7 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
                                       guess=speed if speed > 0.0 else fallback)
     return {
         'payload_kg': float(cfg.payload_mass), 'config': case['config'], 'axis': axis,
+        'kind': kind,
         'q_rad': q.tolist(), 'direction': direction.tolist(),
         'limit': limit if limit is not None else [cfg.stop_distance, cfg.stop_angle],
         'allowed': float(speed), 'governed': float(allowed.scale),
@@ -162,7 +164,7 @@ def random_cases(n: int, seed: int, options: SimOptions, true_max: bool = True,
         values.update(cylinder_payload(mass))
         values.update(overrides or {})
         cases.append({'values': values, 'q': q.tolist(), 'direction': direction.tolist(),
-                      'axis': 'combined' if kind == 'combined' else kind,
+                      'axis': 'combined', 'kind': kind,
                       'config': f'random-{len(cases)}', 'old': None,
                       'options': options.__dict__, 'true_max': true_max})
     return cases
@@ -266,7 +268,7 @@ def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str) -> None:
              'rotation': 'r'}
     labels = [f'{r["payload_kg"] / 1000:.0f}t {r["config"]}{short.get(r["axis"], r["axis"])}'
               if isinstance(r['config'], int) else
-              f'{r["payload_kg"] / 1000:.0f}t {short.get(r["axis"], r["axis"])}' for r in runs]
+              f'{r["payload_kg"] / 1000:.0f}t {short[r["kind"]]}' for r in runs]
     bottom.set_xticks(x, labels, rotation=90, fontsize=6)
     fig.suptitle(title)
     fig.tight_layout()

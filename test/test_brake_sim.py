@@ -137,6 +137,7 @@ def test_cli_json_interface():
     for run in doc['runs']:
         assert set(run) >= {'payload_kg', 'config', 'axis', 'limit', 'allowed', 'old',
                             'travel', 'true_max', 'efficiency'}
-        assert run['axis'] in ('x', 'y', 'z', 'roll', 'pitch', 'yaw', 'combined',
-                               'translation', 'rotation')
+        # random directions are never a single axis: "combined", with their kind
+        assert run['axis'] == 'combined'
+        assert run['kind'] in ('translation', 'rotation', 'combined')
         assert 0.0 <= run['payload_kg'] <= 120000.0
