@@ -199,6 +199,7 @@ class Governor:
             u_lin = np.clip(cmd[:3] / cfg.linear_full_scale, -1.0, 1.0)
             u_ang = np.clip(cmd[3:] / cfg.angular_full_scale, -1.0, 1.0)
             intent = np.concatenate((u_lin * cfg.max_linear_speed, u_ang * cfg.max_angular_speed))
+            stick = (u_lin, u_ang)
         if not np.any(intent):
             return zero(OK, 'no motion commanded')
         state = self.arm.state(q)
@@ -210,7 +211,7 @@ class Governor:
             return zero(ERROR, first.reason)
         if cfg.mode == 'clip':
             return self._finish(cmd, cmd, first, first, 'clipped' if first.scale < 1 else '')
-        candidate, request, why = self._mode_candidate(cmd, first.scale * intent)
+        candidate, request, why = self._mode_candidate(stick, first.scale * intent)
         if not np.any(candidate):
             return zero(OK, 'no motion commanded')
         if _parallel(candidate, intent):
@@ -223,18 +224,17 @@ class Governor:
             return zero(ERROR, second.reason)
         return self._finish(candidate, request, first, second, why)
 
-    def _mode_candidate(self, cmd: np.ndarray,
+    def _mode_candidate(self, stick: Tuple[np.ndarray, np.ndarray],
                         fastest: np.ndarray) -> Tuple[np.ndarray, np.ndarray, str]:
         """
         Return the mode's output before the final check, what it asked for, and a note.
 
-        :param cmd: the command as received
+        :param stick: the translation and rotation deflections, clipped to [-1, 1]
         :param fastest: the fastest allowed twist along the stick's direction; its two parts'
             lengths are each stick's maximum safe speed
         """
         cfg = self.config
-        u_lin = np.clip(cmd[:3] / cfg.linear_full_scale, -1.0, 1.0)
-        u_ang = np.clip(cmd[3:] / cfg.angular_full_scale, -1.0, 1.0)
+        u_lin, u_ang = stick
         parts, asked, notes = [], [], []
         for u, top, nominal, label in (
                 (u_lin, _norm3(fastest[:3]), cfg.nominal_linear_speed, 'linear'),

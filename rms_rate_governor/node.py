@@ -53,6 +53,12 @@ def descriptor(spec) -> ParameterDescriptor:
     return desc
 
 
+def _fill(twist, values) -> None:
+    """Set a Twist from ``[vx, vy, vz, wx, wy, wz]``."""
+    twist.linear.x, twist.linear.y, twist.linear.z = (float(x) for x in values[:3])
+    twist.angular.x, twist.angular.y, twist.angular.z = (float(x) for x in values[3:])
+
+
 def _float(x: float) -> str:
     return 'nan' if not math.isfinite(x) else f'{x:.6g}'
 
@@ -173,18 +179,12 @@ class RateGovernorNode(Node):
         if self.config.stamped:
             out.header.stamp = stamp
             out.header.frame_id = self.config.command_frame
-        v = result.twist
-        twist.linear.x, twist.linear.y, twist.linear.z = float(v[0]), float(v[1]), float(v[2])
-        twist.angular.x, twist.angular.y, twist.angular.z = float(v[3]), float(v[4]), float(v[5])
+        _fill(twist, result.twist)
         self.cmd_pub.publish(out)
         limit = TwistStamped()
         limit.header.stamp = stamp
         limit.header.frame_id = self.config.command_frame
-        m = result.max_safe
-        limit.twist.linear.x, limit.twist.linear.y, limit.twist.linear.z = (
-            float(m[0]), float(m[1]), float(m[2]))
-        limit.twist.angular.x, limit.twist.angular.y, limit.twist.angular.z = (
-            float(m[3]), float(m[4]), float(m[5]))
+        _fill(limit.twist, result.max_safe)
         self.limit_pub.publish(limit)
         changed = result.level != self.last.level or result.reason != self.last.reason
         self.last = result
