@@ -199,6 +199,8 @@ def summarize(runs: Sequence[Dict[str, object]]) -> Dict[str, object]:
         'median_efficiency': float(np.median(eff)) if eff else None,
         'geomean_efficiency': _geomean(eff),
         'min_efficiency': min(eff) if eff else None,
+        'efficiency_percentiles': {str(p): float(np.percentile(eff, p))
+                                   for p in (10, 25, 50, 75, 90)} if eff else None,
         'geomean_speedup_over_old': _geomean(speedups),
         'not_stopped': sum(not r['stopped'] for r in runs),
     }
