@@ -99,6 +99,19 @@ class ArmSimulation:
         self.out = result.twist
 
 
+def _walk(sim: ArmSimulation, timeline: List[Tuple[float, str]]):
+    """Yield the sorted timeline's events, with the arm moved up to each one's time."""
+    last = 0.0
+    for t, kind in sorted(timeline):
+        sim.advance(t - last)
+        last = t
+        yield t, kind
+
+
+def _write_command(bag: BagWriter, t: float, u) -> None:
+    bag.write_message(COMMAND_TOPIC, TWIST_STAMPED, _ns(t), twist_stamped(_ns(t), u))
+
+
 def stick(t: float, seed: int) -> np.ndarray:
     """
     Return the scripted deflection with a seeded tremor on the deflected axes.
@@ -120,19 +133,15 @@ def write_session(path: str, seed: int, governor: Governor) -> None:
     names = list(governor.config.joint_names)
     timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(sweep.duration())]
     timeline += [(t, 'command') for t in _events(sweep.duration(), PERIOD / 2)]
-    timeline.sort()
-    last = 0.0
     with BagWriter(path, QOS) as bag:
-        for t, kind in timeline:
-            sim.advance(t - last)
-            last = t
+        for t, kind in _walk(sim, timeline):
             if kind == 'joints':
                 bag.write_message(JOINT_TOPIC, JOINT_STATE, _ns(t),
                                   joint_state(_ns(t), names, sim.q))
             else:
                 u = stick(t, seed)
                 sim.command(u)
-                bag.write_message(COMMAND_TOPIC, TWIST_STAMPED, _ns(t), twist_stamped(_ns(t), u))
+                _write_command(bag, t, u)
 
 
 # The faults bag's schedule [s]; the README and the replay tests use these times.
@@ -159,14 +168,10 @@ def write_faults(path: str, seed: int, governor: Governor) -> None:
                  if not _inside(t, BURST)]
     timeline += [(BURST[0] + k * 1e-3, 'command')
                  for k in range(int(round((BURST[1] - BURST[0]) / 1e-3)))]
-    timeline.sort()
     axis_plan = rng.permutation(6)
-    last = 0.0
     nan_command = 0
     with BagWriter(path, QOS) as bag:
-        for t, kind in timeline:
-            sim.advance(t - last)
-            last = t
+        for t, kind in _walk(sim, timeline):
             if kind == 'joints':
                 if _inside(t, DROPOUT):
                     continue
@@ -189,7 +194,7 @@ def write_faults(path: str, seed: int, governor: Governor) -> None:
                     nan_command += 1
                 else:
                     sim.command(u)
-                bag.write_message(COMMAND_TOPIC, TWIST_STAMPED, _ns(t), twist_stamped(_ns(t), u))
+                _write_command(bag, t, u)
 
 
 def default_governor() -> Governor:

@@ -19,7 +19,7 @@ Nothing here uses the governor's estimator; only the speed under test comes from
 
 from dataclasses import dataclass
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import mujoco
 import numpy as np
@@ -141,14 +141,15 @@ class BrakeSim:
         tool = spec.body(config.tool_frame)
         payload = tool.add_body(name='rms_payload')
         _set_inertial(payload, config.payload.mass, config.payload.com, config.payload.inertia)
-        self.brake_dofs: List[str] = []
+        for name in {j.name for j in spec.joints} - set(config.joint_names) - {''}:
+            raise ValueError(f'URDF joint {name!r} is not governed; the simulator needs every '
+                             'moving joint in joint_names')
         for name, torque in zip(config.joint_names, config.brake_torques):
             joint = spec.joint(name)
             if joint is None:
                 raise ValueError(f'joint {name!r} is not in the URDF')
             joint.limited = 0
             joint.frictionloss = float(torque)
-            self.brake_dofs.append(name)
             if options.compliance is not None:
                 # the brake side (rotor inertia, friction) in series with a spring to the link
                 joint.armature = options.armature
@@ -158,11 +159,6 @@ class BrakeSim:
                 _set_scalar(spring, 'stiffness', float(options.compliance))
                 _set_scalar(spring, 'damping',
                             float(options.compliance) * options.compliance_damping_time)
-        for name in {j.name for j in spec.joints} - set(config.joint_names) - {''}:
-            if name.endswith('_compliance'):
-                continue
-            raise ValueError(f'URDF joint {name!r} is not governed; the simulator needs every '
-                             'moving joint in joint_names')
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -171,9 +167,6 @@ class BrakeSim:
         self.command_id = m.body(config.command_frame).id
         self.arm_dofs = np.array([m.jnt_dofadr[m.joint(n).id] for n in config.joint_names])
         self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in config.joint_names])
-        self.spring_dofs = np.array([m.jnt_dofadr[m.joint(f'{n}_compliance').id]
-                                     for n in config.joint_names]) \
-            if options.compliance is not None else np.zeros(0, dtype=int)
         self.friction = m.dof_frictionloss.copy()
 
     def _relative(self) -> Tuple[np.ndarray, np.ndarray]:

@@ -55,8 +55,8 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
     Run one case: governed limit, braked travel, true maximum by bisection.
 
     :param case: ``values`` (parameters), ``q`` [rad], ``direction`` (6), ``axis``,
-        ``config``, ``old`` (SI or None), ``options`` (SimOptions fields), ``true_max`` (bool),
-        ``brake_delay`` for the estimator side
+        ``kind``, ``config``, ``old`` (SI or None), ``options`` (SimOptions fields),
+        ``true_max`` (bool); the estimator's own settings are in ``values``
     """
     options = SimOptions(**case['options'])
     governor, sim = _build(case['values'], options)

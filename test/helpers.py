@@ -2,13 +2,13 @@
 
 import math
 import os
-import shutil
 import subprocess
-import sys
 import time
 
 import numpy as np
 
+# the installed executable next to this Python, or on PATH
+from rms_rate_governor.demo import executable as venv_executable  # noqa: F401
 from rms_rate_governor.governor import build_governor
 from rms_rate_governor.params import build_config, load_yaml_parameters
 
@@ -61,12 +61,6 @@ def chain_urdf(joints, tool_xyz='0.3 0 0'):
                  f'<child link="tool"/><origin xyz="{tool_xyz}" rpy="0 0 0"/></joint>'
                  '<link name="tool"/></robot>')
     return ''.join(parts)
-
-
-def venv_executable(name):
-    """Return the path of an installed executable next to this Python, or on PATH."""
-    here = os.path.join(os.path.dirname(sys.executable), name)
-    return here if os.path.exists(here) else shutil.which(name)
 
 
 def start_process(argv, env=None):
