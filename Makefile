@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 SOURCES := $(wildcard rms_rate_governor/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test lint clean
+.PHONY: venv demo test bench lint clean
 
 venv: $(STAMP)
 
@@ -24,6 +24,8 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation --no-deps \
 		--force-reinstall .
 	rm -rf build *.egg-info
+	# compile the numba kernels into the installed package's cache (-P: not the source tree)
+	$(PY) -P -m rms_rate_governor.warm
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -32,9 +34,13 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+# Benchmarks (#6): minutes of machine time; prints tables and writes bench/results.json.
+bench: $(STAMP)
+	$(PY) bench/run_all.py --out bench/results.json
+
 lint: $(STAMP)
-	$(VENV)/bin/ament_flake8 rms_rate_governor test launch setup.py
-	$(VENV)/bin/ament_pep257 rms_rate_governor test launch
+	$(VENV)/bin/ament_flake8 rms_rate_governor test launch bench setup.py
+	$(VENV)/bin/ament_pep257 rms_rate_governor test launch bench
 
 clean:
 	rm -rf $(VENV) build install log demo_output *.egg-info

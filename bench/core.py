@@ -49,6 +49,11 @@ def measure(estimator, n, seed):
     return times * 1e6
 
 
+def percentile(times, q):
+    """Return the ``q``-th percentile of the times [us]."""
+    return float(np.percentile(times, q))
+
+
 def main(argv=None):
     """Run the benchmark."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])

@@ -14,10 +14,11 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import kernels
 from .model import ArmModel, ArmState
 from .params import GovernorConfig
-from .rate_limit import damped_pinv, Estimate, estimate
-from .rigid_stop import delayed_speed, FloatingChain, predict_stop
+from .rate_limit import Estimate, SIGN_ZERO_RELATIVE
+from .rigid_stop import delayed_speed, FloatingChain, safe_scale
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -26,7 +27,8 @@ _UNLIMITED = 1.0 - 1e-9
 _ZERO6 = np.zeros(6)
 
 
-@dataclass(frozen=True)
+# per-command results: plain slotted classes (a frozen dataclass costs microseconds)
+@dataclass(slots=True)
 class Allowed:
     """
     The fastest twist allowed along one direction.
@@ -43,7 +45,8 @@ class Allowed:
     reason: str
 
 
-@dataclass(frozen=True)
+# per-command results: plain slotted classes (a frozen dataclass costs microseconds)
+@dataclass(slots=True)
 class Governed:
     """
     One governed command.
@@ -76,15 +79,6 @@ def zero(level: int, reason: str) -> Governed:
                     scale=0.0 if level == ERROR else 1.0)
 
 
-def _norm3(x: np.ndarray) -> float:
-    return math.sqrt(float(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]))
-
-
-def _parallel(a: np.ndarray, b: np.ndarray) -> bool:
-    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
-    return na > 0.0 and nb > 0.0 and float(a @ b) >= (1.0 - 1e-12) * na * nb
-
-
 class Governor:
     """
     The rate governor's core: no ROS, numpy in, numpy out.
@@ -99,6 +93,20 @@ class Governor:
         self._chain = None
         self._chain_key = None
 
+    def warm(self) -> None:
+        """
+        Govern a few commands so that the compiled kernels are loaded before the first real one.
+
+        numba loads each kernel from its cache on first call (tens of ms each), and compiles it
+        if the cache is cold (seconds); a node calls this before it subscribes.
+        """
+        lower = np.where(np.isfinite(self.arm.lower), self.arm.lower, -math.pi)
+        upper = np.where(np.isfinite(self.arm.upper), self.arm.upper, math.pi)
+        for q in (np.clip(np.zeros(self.arm.n), lower, upper), 0.5 * (lower + upper),
+                  lower + 0.3 * (upper - lower)):
+            for command in ((0.01, 0.0, 0.0, 0.0, 0.0, 0.0), (0.01, 0.005, 0.0, 0.0, 0.002, 0.0)):
+                self.step(q, command)
+
     def allowed(self, state: ArmState, jinv: np.ndarray, direction: np.ndarray) -> Allowed:
         """
         Return the largest multiple of ``direction`` that is allowed.
@@ -108,50 +116,62 @@ class Governor:
         :param direction: a non-zero twist ``[v; w]`` [m/s, rad/s]
         """
         cfg = self.config
-        est = estimate(state, direction, cfg.brake_torques, cfg.base, cfg.payload,
-                       cfg.stop_distance, cfg.stop_angle, cfg.singularity_damping, jinv)
-        if not (math.isfinite(est.residual) and np.all(np.isfinite(est.joint_rates))):
+        base, payload = cfg.base, cfg.payload
+        qdot, residual, brake, wrench, x = kernels.paper_estimate(
+            state.jacobian, jinv, direction, cfg.brake_torques, base.mass, base.com,
+            base.inertia, payload.mass, payload.com, payload.inertia, state.rot_base_command,
+            state.rot_tool_command, state.tip_in_base, cfg.stop_distance, cfg.stop_angle,
+            SIGN_ZERO_RELATIVE, cfg.joint_rate_limits)
+        f_max, t_max, i_base, i_payload, t_lin, t_ang, v_max, w_max, total, v_norm, w_norm, \
+            rate_bound = x.tolist()
+        paper = cfg.estimator != 'rigid_stop'
+        scale_limit, why = self._paper_scale(x, v_norm, w_norm) if paper else (math.nan, '')
+        est = Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
+                       f_max=f_max, t_max=t_max, inertia_base=i_base, inertia_payload=i_payload,
+                       t_end_linear=t_lin, t_end_angular=t_ang, v_max=v_max, w_max=w_max,
+                       scale_limit=scale_limit)
+        if not (math.isfinite(residual) and math.isfinite(total)):
             return Allowed(0.0, est, 'estimator', 'non-finite joint rates (singular Jacobian)')
-        if est.residual > cfg.direction_tolerance:
+        if residual > cfg.direction_tolerance:
             return Allowed(0.0, est, 'estimator',
                            f'direction not reachable at this configuration (residual '
-                           f'{est.residual:.3g} > {cfg.direction_tolerance:g}: singular)')
-        v_norm, w_norm = _norm3(direction[:3]), _norm3(direction[3:])
-        if cfg.estimator == 'rigid_stop':
+                           f'{residual:.3g} > {cfg.direction_tolerance:g}: singular)')
+        if not paper:
             est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
-        else:
-            est, why = self._paper_scale(est, v_norm, w_norm)
         if why:
             return Allowed(0.0, est, 'estimator', why)
-        bounds = [(est.scale_limit, 'estimator')]
-        if v_norm > 0.0:
-            bounds.append((cfg.max_linear_speed / v_norm, 'linear_cap'))
-        if w_norm > 0.0:
-            bounds.append((cfg.max_angular_speed / w_norm, 'angular_cap'))
-        rates = np.abs(est.joint_rates)
-        moving = rates > 0.0
-        if np.any(moving):
-            bounds.append((float(np.min(cfg.joint_rate_limits[moving] / rates[moving])),
-                           'joint_rate'))
-        scale, binding = min(bounds)
+        scale, binding = est.scale_limit, 'estimator'
+        if v_norm > 0.0 and cfg.max_linear_speed / v_norm < scale:
+            scale, binding = cfg.max_linear_speed / v_norm, 'linear_cap'
+        if w_norm > 0.0 and cfg.max_angular_speed / w_norm < scale:
+            scale, binding = cfg.max_angular_speed / w_norm, 'angular_cap'
+        if rate_bound < scale:
+            scale, binding = rate_bound, 'joint_rate'
         return Allowed(scale, est, binding, '')
 
-    def _paper_scale(self, est: Estimate, v_norm: float, w_norm: float):
-        """Return the paper's estimate with its allowed scale (delay and margin), or why not."""
+    def _paper_scale(self, x: np.ndarray, v_norm: float, w_norm: float) -> Tuple[float, str]:
+        """
+        Return the paper's allowed scale (delay and margin included), or why there is none.
+
+        :param x: the scalars of :func:`kernels.paper_estimate`
+        """
         cfg = self.config
-        scales = []
-        for norm, top, limit, what in (
-                (v_norm, est.v_max, cfg.stop_distance,
-                 f'translation along the command (F_max = {est.f_max:.4g} N)'),
-                (w_norm, est.w_max, cfg.stop_angle,
-                 f'rotation about the command (T_max = {est.t_max:.4g} N m)')):
-            if norm == 0.0:
-                continue
-            if not top > 0.0:
-                return est, f'the brakes cannot resist {what}'
+        f_max, t_max, v_max, w_max = x[0], x[1], x[6], x[7]
+        scale = math.inf
+        if v_norm > 0.0:
+            if not v_max > 0.0:
+                return math.nan, ('the brakes cannot resist translation along the command '
+                                  f'(F_max = {f_max:.4g} N)')
             # the paper's travel grows as (speed / V_max)^2 limit
-            scales.append(delayed_speed(limit * (norm / top) ** 2, limit, cfg.brake_delay, norm))
-        return replace(est, scale_limit=cfg.speed_margin * min(scales)), ''
+            scale = delayed_speed(cfg.stop_distance * (v_norm / v_max) ** 2,
+                                  cfg.stop_distance, cfg.brake_delay, v_norm)
+        if w_norm > 0.0:
+            if not w_max > 0.0:
+                return math.nan, ('the brakes cannot resist rotation about the command '
+                                  f'(T_max = {t_max:.4g} N m)')
+            scale = min(scale, delayed_speed(cfg.stop_angle * (w_norm / w_max) ** 2,
+                                             cfg.stop_angle, cfg.brake_delay, w_norm))
+        return cfg.speed_margin * scale, ''
 
     def _rigid_stop(self, state: ArmState, direction: np.ndarray, est: Estimate,
                     v_norm: float, w_norm: float):
@@ -160,17 +180,13 @@ class Governor:
         if self._chain is None or self._chain_key != (id(cfg.base), id(cfg.payload)):
             self._chain = FloatingChain(urdf_text(cfg), self.arm, cfg.base, cfg.payload)
             self._chain_key = (id(cfg.base), id(cfg.payload))
-        h = self._chain.joint_inertia(state.q)
-        stop = predict_stop(h, state.jacobian, cfg.brake_torques, est.joint_rates)
-        if not stop.stopped:
-            return replace(est, stop=stop), 'rigid_stop found no stop along the command'
-        # in this model the travel grows exactly as the square of the speed
-        scale = min(delayed_speed(stop.distance, cfg.stop_distance, cfg.brake_delay, v_norm),
-                    delayed_speed(stop.angle, cfg.stop_angle, cfg.brake_delay, w_norm))
-        if not math.isfinite(scale):
-            return replace(est, stop=stop), 'rigid_stop predicts no motion along the command'
-        scale *= cfg.speed_margin
-        return replace(est, scale_limit=scale, stop=stop,
+        found = safe_scale(self._chain, self.arm, state.q, state.jacobian, cfg.brake_torques,
+                           est.joint_rates, v_norm, w_norm, cfg.stop_distance, cfg.stop_angle,
+                           cfg.brake_delay)
+        if found.reason:
+            return replace(est, stop=found.stop), found.reason
+        scale = found.scale * cfg.speed_margin
+        return replace(est, scale_limit=scale, stop=found.stop,
                        v_max=scale * v_norm if v_norm > 0.0 else math.nan,
                        w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''
 
@@ -185,38 +201,37 @@ class Governor:
         :param q_reason: why ``q`` is None
         """
         cmd = np.asarray(command, dtype=float)
-        if cmd.shape != (6,) or not np.all(np.isfinite(cmd)):
+        if cmd.shape != (6,) or not math.isfinite(cmd.sum()):
             return zero(ERROR, 'non-finite command')
         if q is None:
             return zero(ERROR, q_reason or 'no joint state')
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.arm.n,) or not np.all(np.isfinite(q)):
+        if q.shape != (self.arm.n,) or not math.isfinite(q.sum()):
             return zero(ERROR, 'non-finite joint state')
         cfg = self.config
         if cfg.mode == 'clip':
             intent = cmd
         else:
-            u_lin = np.clip(cmd[:3] / cfg.linear_full_scale, -1.0, 1.0)
-            u_ang = np.clip(cmd[3:] / cfg.angular_full_scale, -1.0, 1.0)
-            intent = np.concatenate((u_lin * cfg.max_linear_speed, u_ang * cfg.max_angular_speed))
-            stick = (u_lin, u_ang)
-        if not np.any(intent):
+            stick, intent = kernels.stick_intent(cmd, cfg.linear_full_scale,
+                                                 cfg.angular_full_scale, cfg.max_linear_speed,
+                                                 cfg.max_angular_speed)
+        if not intent.any():
             return zero(OK, 'no motion commanded')
         state = self.arm.state(q)
-        if not np.all(np.isfinite(state.jacobian)):
+        if not math.isfinite(state.jacobian.sum()):
             return zero(ERROR, 'non-finite Jacobian')
-        jinv = damped_pinv(state.jacobian, cfg.singularity_damping)
+        jinv = kernels.damped_pinv(state.jacobian, cfg.singularity_damping)
         first = self.allowed(state, jinv, intent)
         if first.scale <= 0.0:
             return zero(ERROR, first.reason)
         if cfg.mode == 'clip':
             return self._finish(cmd, cmd, first, first, 'clipped' if first.scale < 1 else '')
         candidate, request, why = self._mode_candidate(stick, first.scale * intent)
-        if not np.any(candidate):
+        if not candidate.any():
             return zero(OK, 'no motion commanded')
-        if _parallel(candidate, intent):
+        ratio = kernels.parallel_ratio(candidate, intent)
+        if ratio > 0.0:
             # Same direction: the allowed multiple only changes with the length.
-            ratio = float(np.linalg.norm(intent)) / float(np.linalg.norm(candidate))
             second = Allowed(first.scale * ratio, first.estimate, first.binding, first.reason)
         else:
             second = self.allowed(state, jinv, candidate)
@@ -224,50 +239,33 @@ class Governor:
             return zero(ERROR, second.reason)
         return self._finish(candidate, request, first, second, why)
 
-    def _mode_candidate(self, stick: Tuple[np.ndarray, np.ndarray],
+    def _mode_candidate(self, stick: np.ndarray,
                         fastest: np.ndarray) -> Tuple[np.ndarray, np.ndarray, str]:
         """
         Return the mode's output before the final check, what it asked for, and a note.
+
+        Each of the translation and rotation sticks keeps its direction. ``proportional``: the
+        deflection times that part's maximum safe speed. ``full_deflection``: at or beyond the
+        threshold the maximum safe speed, below it the nominal speed (never above the maximum).
 
         :param stick: the translation and rotation deflections, clipped to [-1, 1]
         :param fastest: the fastest allowed twist along the stick's direction; its two parts'
             lengths are each stick's maximum safe speed
         """
         cfg = self.config
-        u_lin, u_ang = stick
-        parts, asked, notes = [], [], []
-        for u, top, nominal, label in (
-                (u_lin, _norm3(fastest[:3]), cfg.nominal_linear_speed, 'linear'),
-                (u_ang, _norm3(fastest[3:]), cfg.nominal_angular_speed, 'angular')):
-            size = _norm3(u)
-            if size == 0.0:
-                parts.append(np.zeros(3))
-                asked.append(np.zeros(3))
-                continue
-            deflection = float(np.max(np.abs(u)))
-            if cfg.mode == 'proportional':
-                part = u * (deflection * top / size)
-                asked.append(part)
-            elif deflection >= cfg.full_deflection_threshold:
-                part = u * (top / size)
-                asked.append(part)
-                notes.append(f'{label} full deflection')
-            else:
-                part = u * nominal
-                asked.append(part.copy())
-                if _norm3(part) > top:
-                    part = u * (top / size)
-            parts.append(part)
-        return np.concatenate(parts), np.concatenate(asked), ', '.join(notes)
+        mode = kernels.PROPORTIONAL if cfg.mode == 'proportional' else kernels.FULL_DEFLECTION
+        candidate, asked, full = kernels.mode_candidate(
+            stick, fastest, mode, cfg.full_deflection_threshold, cfg.nominal_linear_speed,
+            cfg.nominal_angular_speed)
+        notes = [f'{label} full deflection' for bit, label in ((1, 'linear'), (2, 'angular'))
+                 if full & bit]
+        return candidate, asked, ', '.join(notes)
 
     def _finish(self, candidate: np.ndarray, request: np.ndarray, first: Allowed,
                 second: Allowed, note: str) -> Governed:
         """Apply the final allowed scale and fill in the status."""
-        out = candidate * min(1.0, second.scale)
-        max_safe = candidate * second.scale
-        req = float(np.linalg.norm(request))
-        scale = float(np.linalg.norm(out)) / req if req > 0.0 else 1.0
-        limited = bool(np.any(np.abs(out) < np.abs(request) * _UNLIMITED - 1e-15))
+        out, max_safe, scale, limited = kernels.finish(candidate, request, second.scale,
+                                                       _UNLIMITED)
         if limited:
             level = WARN
             reason = f'limited by {second.binding}'

@@ -13,12 +13,15 @@ from typing import Optional, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .kernels import relative_kinematics
+
 
 class ModelError(ValueError):
     """The URDF or the frame and joint names do not describe a usable arm."""
 
 
-@dataclass(frozen=True)
+# per-command results: plain slotted classes (a frozen dataclass costs microseconds)
+@dataclass(slots=True)
 class ArmState:
     """
     Kinematic quantities of one configuration, all that the rate limit needs.
@@ -84,6 +87,13 @@ class ArmModel:
             self.idx_v.append(joint.idx_v)
             self.continuous.append(joint.nq == 2)
         self.nv_order = np.array(self.idx_v)
+        # the Jacobian's columns need reordering only when the joints are not pinocchio's order
+        self._reorder = not np.array_equal(self.nv_order, np.arange(model.nv))
+        plain = [k for k, cont in enumerate(self.continuous) if not cont]
+        spun = [k for k, cont in enumerate(self.continuous) if cont]
+        self._plain_k, self._spun_k = np.array(plain, dtype=int), np.array(spun, dtype=int)
+        self._plain_q = np.array([self.idx_q[k] for k in plain], dtype=int)
+        self._spun_q = np.array([self.idx_q[k] for k in spun], dtype=int)
         self.frames = {}
         for label, frame in (('base_frame', base_frame), ('tool_frame', tool_frame),
                              ('command_frame', command_frame)):
@@ -116,12 +126,10 @@ class ArmModel:
         if q.shape != (self.n,):
             raise ModelError(f'{q.shape=} but the arm has {self.n} joints')
         full = self.q_full.copy()
-        for k, i in enumerate(self.idx_q):
-            if self.continuous[k]:
-                full[i] = math.cos(q[k])
-                full[i + 1] = math.sin(q[k])
-            else:
-                full[i] = q[k]
+        full[self._plain_q] = q[self._plain_k]
+        if self._spun_k.size:
+            full[self._spun_q] = np.cos(q[self._spun_k])
+            full[self._spun_q + 1] = np.sin(q[self._spun_k])
         return full
 
     def placements(self, q: np.ndarray):
@@ -145,26 +153,16 @@ class ArmModel:
         pin.computeJointJacobians(model, data, self.configuration(q))
         pin.updateFramePlacements(model, data)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        j_tool = pin.getFrameJacobian(model, data, self.tool_id, lwa)[:, self.nv_order]
-        j_base = pin.getFrameJacobian(model, data, self.base_id, lwa)[:, self.nv_order]
-        o_base = data.oMf[self.base_id]
-        o_tool = data.oMf[self.tool_id]
-        o_cmd = data.oMf[self.command_id]
-        lever = o_tool.translation - o_base.translation
-        rel = j_tool - j_base
-        # w_b x lever = -skew(lever) w_b
-        rel[:3] += pin.skew(lever) @ j_base[3:]
-        r_cmd_t = o_cmd.rotation.T
-        jac = np.empty_like(rel)
-        jac[:3] = r_cmd_t @ rel[:3]
-        jac[3:] = r_cmd_t @ rel[3:]
-        return ArmState(
-            jacobian=jac,
-            tip_in_base=o_base.rotation.T @ lever,
-            rot_base_command=o_base.rotation.T @ o_cmd.rotation,
-            rot_tool_command=o_tool.rotation.T @ o_cmd.rotation,
-            q=np.array(q, dtype=float),
-        )
+        j_tool = pin.getFrameJacobian(model, data, self.tool_id, lwa)
+        j_base = pin.getFrameJacobian(model, data, self.base_id, lwa)
+        if self._reorder:
+            j_tool, j_base = j_tool[:, self.nv_order], j_base[:, self.nv_order]
+        o_base, o_tool = data.oMf[self.base_id], data.oMf[self.tool_id]
+        jac, tip, base_cmd, tool_cmd = relative_kinematics(
+            j_tool, j_base, o_tool.translation, o_base.translation, o_base.rotation,
+            o_tool.rotation, data.oMf[self.command_id].rotation)
+        return ArmState(jacobian=jac, tip_in_base=tip, rot_base_command=base_cmd,
+                        rot_tool_command=tool_cmd, q=np.array(q, dtype=float))
 
     def relative_pose(self, q: np.ndarray):
         """

@@ -72,6 +72,7 @@ class RateGovernorNode(Node):
             self.declare_parameter(spec.name, spec.default, descriptor(spec))
         self.config = build_config(self._current_values())
         self.governor = build_governor(self.config)
+        self.governor.warm()
         self.monitor = JointStateMonitor(self.config.joint_names,
                                          self.config.joint_state_timeout)
         self.add_on_set_parameters_callback(self._validate_parameters)

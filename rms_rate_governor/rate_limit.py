@@ -29,7 +29,8 @@ from .model import ArmState
 SIGN_ZERO_RELATIVE = 1e-9
 
 
-@dataclass(frozen=True)
+# per-command results: plain slotted classes (a frozen dataclass costs microseconds)
+@dataclass(slots=True)
 class Estimate:
     """
     The estimator's numbers for one twist direction.

@@ -3,22 +3,28 @@ The ``rigid_stop`` estimator: the braked stop of the whole free-floating chain, 
 
 The base, the arm's links and the payload form a free-floating rigid multibody with no external
 forces; its total momentum is zero in the paper's frame F and stays zero. Eliminating the base
-(a Schur complement of the floating-base mass matrix from pinocchio's CRBA) leaves the joint
-space equation ``H(q) qddot = f``, with ``f_i = -tau_i sign(qdot_i)`` for a slipping joint and,
-for a stuck joint, whatever torque keeps it stuck up to ``tau_i`` (Coulomb).
+(a Schur complement of the floating-base mass matrix from pinocchio's CRBA) leaves a Lagrangian
+system in the joints alone, ``H(q) qddot + c(q, qdot) = f``, with ``f_i = -tau_i sign(qdot_i)``
+for a slipping joint and, for a stuck joint, whatever torque keeps it stuck up to ``tau_i``
+(Coulomb). An event is a slipping joint reaching zero rate, where it sticks if its brake can hold
+it or reverses otherwise; stuck joints slip again whenever the others load them beyond their
+brakes.
 
-Over a stop the arm moves a little, so ``H`` is taken at the current configuration and the
-velocity-product terms (second order in the small rates) are left out. Between events the
-accelerations are then constant and the motion is exact: an event is a slipping joint reaching
-zero rate, where it sticks if its brake can hold it or reverses otherwise, and stuck joints slip
-again whenever the others load them beyond their brakes. In this model travel grows exactly with
-the square of the initial speed, so one run at unit speed gives the travel for any speed.
+Two models of the same stop:
+
+- :func:`predict_stop`, ``H`` frozen and ``c`` left out: the accelerations are constant between
+  events, the solution is exact event by event and the travel grows exactly with the square of
+  the speed. It is the first guess.
+- :func:`safe_scale`, ``H`` to first order in the stop's joint motion and the velocity-product
+  terms ``c`` (which at the SRMS's governed speeds reach the size of the brake torques), in
+  midpoint steps between events, with the travel measured by the exact kinematics at the end.
+  Travel then no longer scales with the square of the speed, so the allowed speed is solved for
+  by a secant iteration on the stop itself.
 """
 
 from dataclasses import dataclass
-import itertools
 import math
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import pinocchio as pin
@@ -27,6 +33,13 @@ from .mass import MassProperties
 from .model import ArmModel, ModelError
 
 _MAX_EVENTS = 64
+# midpoint steps per predicted stop (the step is the linear stop time / this)
+STEPS_PER_STOP = 32
+# finite-difference step of dH/dq [rad]
+_FD_STEP = 1e-5
+# the secant iteration on the allowed speed: relative tolerance and most stop runs
+_SPEED_TOL = 1e-3
+_MAX_RUNS = 6
 
 
 @dataclass(frozen=True)
@@ -80,7 +93,8 @@ class FloatingChain:
             _inertia_at_frame(payload, tool.placement)
         self.model = model
         self.data = model.createData()
-        self.idx_v = np.array([model.joints[model.getJointId(n)].idx_v for n in names])
+        self.idx_v = np.array([model.joints[model.getJointId(n)].idx_v for n in names],
+                              dtype=np.int64)
         self.idx_q = [model.joints[model.getJointId(n)].idx_q for n in names]
         self.continuous = [model.joints[model.getJointId(n)].nq == 2 for n in names]
 
@@ -95,104 +109,152 @@ class FloatingChain:
 
     def joint_inertia(self, q: Sequence[float]) -> np.ndarray:
         """Return ``H = M_jj - M_jb M_bb^-1 M_bj`` at joint positions ``q`` [kg m^2]."""
+        from . import stop_kernel
+
         mass = pin.crba(self.model, self.data, self._configuration(q))
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        j = self.idx_v
-        m_bj = mass[:6][:, j]
-        return mass[np.ix_(j, j)] - m_bj.T @ np.linalg.solve(mass[:6, :6], m_bj)
+        return stop_kernel.reduced_inertia(np.triu(mass) + np.triu(mass, 1).T, self.idx_v)
 
+    def local_model(self, q: Sequence[float]) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return ``H``, ``dH/dq_k`` and the Christoffel symbols at ``q`` (forward differences).
 
-def _accelerations(h: np.ndarray, tau: np.ndarray, slipping: np.ndarray,
-                   signs: np.ndarray) -> np.ndarray:
-    """Return the accelerations with the slipping joints braked and the others held."""
-    acc = np.zeros(len(tau))
-    s = np.flatnonzero(slipping)
-    if s.size == len(tau):
-        acc = np.linalg.solve(h, -tau * signs)
-    elif s.size:
-        acc[s] = np.linalg.solve(h[s][:, s], -tau[s] * signs[s])
-    return acc
+        :returns: ``(h, dh, gamma)``: see :func:`stop_kernel.local_model`
+        """
+        from . import stop_kernel
 
-
-def _phase(h: np.ndarray, tau: np.ndarray, moving: np.ndarray,
-           signs: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """
-    Return the accelerations of a phase and its slipping set and signs (Coulomb-consistent).
-
-    Moving joints slip against their motion. For the joints at rest every stick/slip choice is
-    tried, fewest slipping first: a choice holds when every stuck joint needs no more than its
-    brake to stay stuck, and every joint that starts to slip accelerates the way it slips.
-    """
-    n = len(tau)
-    rest = [i for i in range(n) if not moving[i]]
-    tol = 1e-9 * max(float(np.max(tau)), 1.0)
-    for count in range(len(rest) + 1):
-        for chosen in itertools.combinations(rest, count):
-            for chosen_signs in itertools.product((1.0, -1.0), repeat=count):
-                slipping = moving.copy()
-                trial = signs.copy()
-                for i, sign in zip(chosen, chosen_signs):
-                    slipping[i] = True
-                    trial[i] = sign
-                acc = _accelerations(h, tau, slipping, trial)
-                holding = h @ acc
-                if np.any(~slipping & (np.abs(holding) > tau + tol)):
-                    continue
-                if any(acc[i] * trial[i] <= 0.0 for i in chosen):
-                    continue
-                return acc, slipping, trial
-    raise RuntimeError('no Coulomb-consistent stick-slip state')
+        n = len(self.idx_q)
+        nv = self.model.nv
+        masses = np.empty((n + 1, nv, nv))
+        cfg = self._configuration(q)
+        masses[0] = pin.crba(self.model, self.data, cfg)
+        for k, i in enumerate(self.idx_q):
+            moved = cfg.copy()
+            if self.continuous[k]:
+                moved[i], moved[i + 1] = math.cos(q[k] + _FD_STEP), math.sin(q[k] + _FD_STEP)
+            else:
+                moved[i] += _FD_STEP
+            masses[k + 1] = pin.crba(self.model, self.data, moved)
+        return stop_kernel.local_model(masses, self.idx_v, _FD_STEP)
 
 
 def predict_stop(h: np.ndarray, jac: np.ndarray, tau: np.ndarray,
                  qdot0: np.ndarray) -> StopPrediction:
     """
-    Integrate the braked stop from joint rates ``qdot0`` exactly, event by event.
+    Integrate the braked stop from joint rates ``qdot0`` with ``H`` frozen, exactly.
 
     :param h: joint-space inertia with the base eliminated [kg m^2]
     :param jac: 6 x N Jacobian of the tool relative to the base (rows v; w)
     :param tau: brake slip torques [N m]
     :param qdot0: initial joint rates [rad/s]
     """
+    from . import stop_kernel
+
     n = len(tau)
-    qdot = np.asarray(qdot0, dtype=float).copy()
-    scale = float(np.max(np.abs(qdot))) if n else 0.0
-    if scale == 0.0:
-        return StopPrediction(0.0, 0.0, 0.0, 0, True)
-    eps = 1e-12 * scale
-    slipping = np.abs(qdot) > eps
-    signs = np.sign(qdot)
-    dq = np.zeros(n)
-    t = 0.0
-    distance = angle = 0.0
-    for events in range(_MAX_EVENTS):
-        acc, slipping, signs = _phase(h, tau, slipping, signs)
-        if not np.any(slipping):
-            return StopPrediction(distance, angle, t, events, True)
-        # the next event: a slipping joint's rate reaching zero
-        with np.errstate(divide='ignore', invalid='ignore'):
-            times = np.where(slipping & (acc * signs < 0.0), -qdot / acc, np.inf)
-        k = int(np.argmin(times))
-        dt = float(times[k])
-        if not math.isfinite(dt):
-            return StopPrediction(distance, angle, t, events, False)
-        # the largest excursion: at the phase's middle or end (the path is smooth and, but
-        # for sharp reversals, monotonic within a phase)
-        for step in (0.5 * dt, dt):
-            motion = jac @ (dq + qdot * step + (0.5 * step * step) * acc)
-            lin, ang = motion[:3], motion[3:]
-            distance = max(distance, math.sqrt(float(lin @ lin)))
-            angle = max(angle, math.sqrt(float(ang @ ang)))
-        dq = dq + qdot * dt + (0.5 * dt * dt) * acc
-        qdot = qdot + acc * dt
-        t += dt
-        qdot[k] = 0.0
-        slipping[k] = False
-        # joints that reached zero at the same time stop too
-        close = slipping & (np.abs(qdot) <= eps)
-        qdot[close] = 0.0
-        slipping &= ~close
-    return StopPrediction(distance, angle, t, _MAX_EVENTS, False)
+    zeros = np.zeros((n, n, n))
+    distance, angle, time, events, stopped, _ = stop_kernel.braked_stop(
+        np.asarray(h, dtype=float), zeros, zeros, np.asarray(jac, dtype=float),
+        np.asarray(tau, dtype=float), np.asarray(qdot0, dtype=float), math.inf, _MAX_EVENTS,
+        np.zeros(n))
+    return StopPrediction(distance, angle, time, events, stopped)
+
+
+@dataclass(frozen=True)
+class SafeScale:
+    """
+    The allowed speed along a direction by the nonlinear stop, and the stop at that speed.
+
+    :param scale: the largest scale of the unit joint rates whose stop stays within both limits
+        (before the speed margin); 0 when none could be vouched for
+    :param stop: the nonlinear stop at ``scale`` [m, rad, s] (not per unit speed)
+    :param linear: the frozen-``H`` stop at unit scale, the first guess
+    :param runs: nonlinear stop runs the iteration took
+    :param reason: why nothing is allowed, when ``scale`` is 0
+    """
+
+    scale: float
+    stop: Optional[StopPrediction]
+    linear: StopPrediction
+    runs: int
+    reason: str = ''
+
+
+def _end_angle(r0: np.ndarray, r1: np.ndarray) -> float:
+    cos = 0.5 * (float(np.trace(r0.T @ r1)) - 1.0)
+    return math.acos(max(-1.0, min(1.0, cos)))
+
+
+def safe_scale(chain: FloatingChain, arm: ArmModel, q: np.ndarray, jac: np.ndarray,
+               tau: np.ndarray, qdot_unit: np.ndarray, v_norm: float, w_norm: float,
+               distance_limit: float, angle_limit: float, delay: float) -> SafeScale:
+    """
+    Return the largest scale of ``qdot_unit`` whose braked stop stays within both limits.
+
+    The travel during the brake delay is ``scale * norm * delay`` (the tool keeps its speed).
+
+    :param chain: the free-floating chain
+    :param arm: the kinematics (exact travel at the end of each stop)
+    :param q: joint positions [rad]
+    :param jac: 6 x N Jacobian of the tool relative to the base at ``q``
+    :param tau: brake slip torques [N m]
+    :param qdot_unit: joint rates of the direction at unit scale [rad/s]
+    :param v_norm: tool speed at unit scale [m/s]
+    :param w_norm: tool rotation rate at unit scale [rad/s]
+    """
+    from . import stop_kernel
+
+    h, dh, gamma = chain.local_model(q)
+    linear = predict_stop(h, jac, tau, qdot_unit)
+    if not linear.stopped:
+        return SafeScale(0.0, None, linear, 0, 'rigid_stop found no stop along the command')
+    if linear.distance <= 0.0 and linear.angle <= 0.0:
+        return SafeScale(0.0, None, linear, 0, 'rigid_stop predicts no motion along the command')
+    p0, r0 = arm.relative_pose(q)
+    n = len(tau)
+    centre = np.zeros(n)
+
+    def allowed_for(travel: float, turn: float, scale: float) -> float:
+        # the scale the stop at ``scale`` allows, were the travel ~ scale^2 from there on
+        return min(delayed_speed(travel / scale ** 2, distance_limit, delay, v_norm),
+                   delayed_speed(turn / scale ** 2, angle_limit, delay, w_norm))
+
+    def run(scale: float):
+        distance, angle, time, events, stopped, dq = stop_kernel.braked_stop(
+            h, dh, gamma, jac, tau, scale * qdot_unit,
+            scale * linear.time / STEPS_PER_STOP, 64 * STEPS_PER_STOP, centre)
+        if stopped and np.any(dq):
+            # the exact kinematics at the end of the stop scale the path's excursions
+            p1, r1 = arm.relative_pose(q + dq)
+            moved = jac @ dq
+            d_lin, a_lin = float(np.linalg.norm(moved[:3])), float(np.linalg.norm(moved[3:]))
+            if d_lin > 0.0:
+                distance *= float(np.linalg.norm(p1 - p0)) / d_lin
+            if a_lin > 0.0:
+                angle *= _end_angle(r0, r1) / a_lin
+        return StopPrediction(distance, angle, time, events, stopped)
+
+    scale = allowed_for(linear.distance, linear.angle, 1.0)
+    history = []
+    stop = None
+    for runs in range(1, _MAX_RUNS + 1):
+        stop = run(scale)
+        if not stop.stopped:
+            return SafeScale(0.0, stop, linear, runs,
+                             'rigid_stop found no stop along the command (nonlinear model)')
+        target = allowed_for(stop.distance, stop.angle, scale)
+        history.append((scale, scale - target))
+        if abs(scale - target) <= _SPEED_TOL * scale:
+            return SafeScale(min(scale, target), stop, linear, runs)
+        if len(history) >= 2 and history[-1][1] != history[-2][1]:
+            # secant on g(s) = s - allowed(s), kept within a factor of two of the last step
+            (s0, g0), (s1, g1) = history[-2], history[-1]
+            guess = s1 - g1 * (s1 - s0) / (g1 - g0)
+            scale = min(max(guess, 0.5 * target), 2.0 * target)
+        else:
+            scale = target
+    # not converged: the smallest speed tried whose stop was inside, else the last target
+    inside = [s for s, g in history if g <= 0.0]
+    final = max(inside) if inside else min(scale, min(s - g for s, g in history))
+    return SafeScale(final, stop, linear, _MAX_RUNS)
 
 
 def delayed_speed(unit_travel: float, limit: float, delay: float, speed_per_scale: float) -> float:

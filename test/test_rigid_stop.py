@@ -107,10 +107,76 @@ def test_brake_delay_and_speed_margin_in_the_governor(estimator):
         # travel grows as (s / s0)^2 d: with the delay, s t_d + d (s / s0)^2 = d
         assert delayed * 0.2 + d * (delayed / base) ** 2 == pytest.approx(d, rel=1e-9)
     else:
-        # the delay adds s t_d to the travel; the tool does not turn during it
-        stop = first.stop
-        expected = min((-0.2 + math.sqrt(0.04 + 4 * stop.distance * d)) / (2 * stop.distance),
-                       math.sqrt(theta / stop.angle))
-        assert delayed == pytest.approx(expected, rel=1e-12)
-        assert delayed <= base
+        # the delay adds s t_d to the travel (the tool does not turn during it); the stop
+        # from the delayed speed then fills what is left of the binding limit, to the
+        # iteration's tolerance (0.1 % in speed)
+        stop = allowed(brake_delay=0.2).stop
+        used = max((delayed * 0.2 + stop.distance) / d, stop.angle / theta)
+        assert used == pytest.approx(1.0, abs=3e-3)
+        assert delayed < base
     assert allowed(speed_margin=0.9).scale_limit == pytest.approx(0.9 * base, rel=1e-12)
+
+
+def _reduced_bias(chain, q, qdot):
+    """Velocity-product torques of the base-eliminated chain, from pinocchio's RNEA."""
+    import pinocchio as pin
+
+    cfg = chain._configuration(q)
+    mass = pin.crba(chain.model, chain.data, cfg)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    j = chain.idx_v
+    coupling = np.linalg.solve(mass[:6, :6], mass[:6][:, j])
+    v = np.zeros(chain.model.nv)
+    v[j] = qdot
+    v[:6] = -coupling @ qdot            # zero momentum: the base moves with the arm
+    model = chain.model.copy()
+    model.gravity.linear[:] = 0.0
+    bias = pin.nonLinearEffects(model, model.createData(), cfg, v)
+    return bias[j] - coupling.T @ bias[:6]
+
+
+def test_christoffel_terms_equal_the_free_floating_bias():
+    # The reduced chain is Lagrangian with kinetic energy qdot' H qdot / 2, so its
+    # velocity-product torques follow from dH/dq alone; pinocchio's RNEA of the whole
+    # floating chain, reduced the same way, must give the same torques.
+    from rms_rate_governor import stop_kernel
+
+    governor = srms_governor(estimator='rigid_stop')
+    state = governor.arm.state(CONFIG_2)
+    governor.allowed(state, damped_pinv(state.jacobian, 1e-6), np.eye(6)[0])
+    chain = governor._chain
+    h, dh, gamma = chain.local_model(CONFIG_2)
+    np.testing.assert_allclose(h, chain.joint_inertia(CONFIG_2), rtol=1e-12)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        qdot = rng.normal(size=6) * 0.01
+        _, c = stop_kernel._dynamics(h, dh, gamma, np.zeros(6), qdot)
+        expected = _reduced_bias(chain, CONFIG_2, qdot)
+        # forward differences of step 1e-5 rad: relative error ~1e-4
+        np.testing.assert_allclose(c, expected, rtol=0, atol=1e-3 * np.max(np.abs(expected)))
+
+
+def test_the_nonlinear_stop_holds_where_the_frozen_inertia_did_not():
+    # From `rms_brake_sim random --n 200 --seed 1`: a 46 t payload, a rotation about a
+    # skewed axis. With H frozen, rigid_stop allowed a speed whose stop turned the tool
+    # 1.75 times the 10 deg limit in the simulator. With the velocity-product terms the
+    # model's error here is 1.1 %, which speed_margin 0.98 (4 % of travel) covers.
+    from rms_rate_governor.params import cylinder_payload
+
+    q = np.array([0.5760164381668251, 1.675126013965396, -1.5324763549847624,
+                  -0.02417146599630371, 1.8797962136098394, -1.2953410879360385])
+    direction = np.array([0.0, 0.0, 0.0, 0.4447262322490179, 0.6602211699716932,
+                          0.6052491925403956])
+    ratios = []
+    for margin in (1.0, 0.98):
+        governor = srms_governor(estimator='rigid_stop', speed_margin=margin,
+                                 **cylinder_payload(46287.17882113541))
+        sim = BrakeSim(governor.config, urdf_text(governor.config))
+        state = governor.arm.state(q)
+        est = governor.allowed(state, damped_pinv(state.jacobian, 1e-6), direction).estimate
+        ratio, result = sim.ratio(q, est.scale_limit * direction,
+                                  governor.config.stop_distance, governor.config.stop_angle)
+        assert result.stopped
+        ratios.append(ratio)
+    assert 0.98 <= ratios[0] <= 1.02
+    assert 0.9 <= ratios[1] <= 1.0

@@ -1,0 +1,127 @@
+"""
+All the benchmarks of issue #6 in one run: ``make bench`` (about 7 minutes on 2 cores).
+
+1. core cost per command (``core.py``), 10,000 random configurations and commands;
+2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, governor and pass-through
+   relay alike (``e2e.py``);
+3. the governor's resident memory over 100,000 commands at 1 kHz.
+
+Prints a table and writes the figures as JSON (``--out``). Never run by the tests.
+"""
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import core
+import e2e
+
+
+def machine() -> dict:
+    """Describe this machine: CPU model and count, memory, kernel, Python, RMW."""
+    model = ''
+    try:
+        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as stream:
+            for line in stream:
+                if line.startswith('model name'):
+                    model = line.split(':', 1)[1].strip()
+                    break
+        with open('/proc/meminfo', encoding='ascii') as stream:
+            mem_kb = int(stream.readline().split()[1])
+    except OSError:
+        mem_kb = 0
+    return {'cpu': model, 'cpus': os.cpu_count(), 'memory_gb': round(mem_kb / 2 ** 20, 1),
+            'platform': platform.platform(), 'python': sys.version.split()[0],
+            'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
+            'date': time.strftime('%Y-%m-%d')}
+
+
+def main(argv=None) -> int:
+    """Run everything and write the results."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__),
+                                                      'results.json'))
+    parser.add_argument('--n', type=int, default=10000, help='commands per measurement')
+    parser.add_argument('--rss-n', type=int, default=100000, help='commands of the RSS run')
+    args = parser.parse_args(argv)
+    started = time.monotonic()
+    results = {'machine': machine()}
+    for name in ('paper', 'rigid_stop'):
+        t = core.measure(name, args.n, 1)
+        results[f'core_{name}_median_us'] = core.percentile(t, 50)
+        results[f'core_{name}_p99_us'] = core.percentile(t, 99)
+        print(f'core {name}: median {results[f"core_{name}_median_us"]:.1f} us, '
+              f'p99 {results[f"core_{name}_p99_us"]:.1f} us', flush=True)
+    runs = {}
+    for rate, tag in ((100.0, '100hz'), (1000.0, '1khz')):
+        for node in ('governor', 'relay'):
+            run = e2e.run(rate, args.n, node)
+            runs[f'{node}_{tag}'] = run
+            print(f'{node} {tag}: ' + ', '.join(
+                f'{k} {run[k]:.3f}' if isinstance(run[k], float) else f'{k} {run[k]}'
+                for k in ('p50_ms', 'p99_ms', 'max_ms', 'lost', 'backlog_max',
+                          'latency_growth_ms') if k in run), flush=True)
+    memory = e2e.run(1000.0, args.rss_n, 'governor', rss_after=10000)
+    runs['governor_rss'] = memory
+    print(f'governor RSS over {args.rss_n} commands: {memory["rss_kb"]} kB', flush=True)
+    g100, r100 = runs['governor_100hz'], runs['relay_100hz']
+    g1k = runs['governor_1khz']
+    results.update(
+        e2e_100hz_p50_ms=g100.get('p50_ms'), e2e_100hz_p99_ms=g100.get('p99_ms'),
+        e2e_100hz_max_ms=g100.get('max_ms'), e2e_100hz_lost=g100.get('lost'),
+        e2e_1khz_p50_ms=g1k.get('p50_ms'), e2e_1khz_p99_ms=g1k.get('p99_ms'),
+        e2e_1khz_max_ms=g1k.get('max_ms'), e2e_1khz_lost=g1k.get('lost'),
+        e2e_1khz_backlog_max=g1k.get('backlog_max'),
+        e2e_1khz_latency_growth_ms=g1k.get('latency_growth_ms'),
+        relay_100hz_p50_ms=r100.get('p50_ms'), relay_100hz_p99_ms=r100.get('p99_ms'),
+        relay_1khz_p50_ms=runs['relay_1khz'].get('p50_ms'),
+        relay_1khz_lost=runs['relay_1khz'].get('lost'),
+        governor_to_relay_p50_ratio=(g100['p50_ms'] / r100['p50_ms']
+                                     if g100.get('p50_ms') and r100.get('p50_ms') else None),
+        rss_growth_mb=memory.get('rss_growth_mb'), runs=runs,
+        wall_seconds=time.monotonic() - started)
+    print()
+    print(table(results))
+    with open(args.out, 'w', encoding='utf-8') as stream:
+        json.dump(results, stream, indent=1)
+        stream.write('\n')
+    print(f'wrote {args.out}')
+    return 0
+
+
+def table(r: dict) -> str:
+    """Return the README's performance table for the results."""
+    def f(x, digits=3):
+        return 'n/a' if x is None else f'{x:.{digits}f}'
+
+    g100, r100 = r['runs']['governor_100hz'], r['runs']['relay_100hz']
+    g1k, r1k = r['runs']['governor_1khz'], r['runs']['relay_1khz']
+    rows = [
+        '| measurement | governor | relay | target |',
+        '|---|---|---|---|',
+        f'| core step, paper: median / p99 [us] | {f(r["core_paper_median_us"], 1)} / '
+        f'{f(r["core_paper_p99_us"], 1)} | | median <= 50 |',
+        f'| core step, rigid_stop: median / p99 [us] | {f(r["core_rigid_stop_median_us"], 1)}'
+        f' / {f(r["core_rigid_stop_p99_us"], 1)} | | median <= 1000 |',
+    ]
+    for tag, g, rl, target in (('100 Hz', g100, r100, 'p99 <= 2 ms'),
+                               ('1 kHz', g1k, r1k, 'no loss, no growing backlog')):
+        rows.append(f'| {tag}: p50 / p99 / max [ms] | {f(g.get("p50_ms"))} / '
+                    f'{f(g.get("p99_ms"))} / {f(g.get("max_ms"))} | {f(rl.get("p50_ms"))} / '
+                    f'{f(rl.get("p99_ms"))} / {f(rl.get("max_ms"))} | {target} |')
+        rows.append(f'| {tag}: lost of {g["published"]} / largest backlog / latency growth '
+                    f'[ms] | {g.get("lost")} / {g.get("backlog_max")} / '
+                    f'{f(g.get("latency_growth_ms"))} | {rl.get("lost")} / '
+                    f'{rl.get("backlog_max")} / {f(rl.get("latency_growth_ms"))} | |')
+    rows.append(f'| governor / relay at p50, 100 Hz | {f(r["governor_to_relay_p50_ratio"], 2)} '
+                '| | <= 1.2 |')
+    rows.append(f'| RSS growth over {r["runs"]["governor_rss"]["published"]} commands [MB] | '
+                f'{f(r["rss_growth_mb"], 2)} | | < 1 |')
+    return '\n'.join(rows)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""The compiled kernels against the readable numpy formulas they replace on the command path."""
+
+from helpers import CONFIG_2, random_reachable, srms_governor
+import numpy as np
+import pytest
+
+from rms_rate_governor import kernels
+from rms_rate_governor.rate_limit import damped_pinv, estimate
+
+
+@pytest.mark.parametrize('shape', [(6, 6), (6, 7), (6, 5), (3, 6)])
+def test_damped_pinv_equals_the_svd_one(shape):
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        # singular values spread over six decades, down to near-singular
+        u, _ = np.linalg.qr(rng.normal(size=(shape[0], shape[0])))
+        v, _ = np.linalg.qr(rng.normal(size=(shape[1], shape[1])))
+        k = min(shape)
+        s = 10.0 ** rng.uniform(-6, 1, k)
+        jac = u[:, :k] @ np.diag(s) @ v[:, :k].T
+        for damping in (1e-6, 1e-2):
+            expected = damped_pinv(jac, damping)
+            got = kernels.damped_pinv(jac, damping)
+            np.testing.assert_allclose(got, expected, rtol=0,
+                                       atol=1e-9 * np.max(np.abs(expected)))
+
+
+def test_the_governors_estimate_equals_the_numpy_estimator():
+    governor = srms_governor()
+    cfg = governor.config
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        q = random_reachable(governor.arm, rng)
+        state = governor.arm.state(q)
+        jinv = kernels.damped_pinv(state.jacobian, cfg.singularity_damping)
+        direction = rng.normal(size=6) * rng.integers(0, 2, 6)
+        if not direction.any():
+            direction[0] = 1.0
+        fast = governor.allowed(state, jinv, direction).estimate
+        ref = estimate(state, direction, cfg.brake_torques, cfg.base, cfg.payload,
+                       cfg.stop_distance, cfg.stop_angle, cfg.singularity_damping, jinv)
+        np.testing.assert_allclose(fast.joint_rates, ref.joint_rates, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(fast.wrench, ref.wrench, rtol=1e-10, atol=1e-9)
+        np.testing.assert_array_equal(fast.brake, ref.brake)
+        for name in ('residual', 'f_max', 't_max', 'inertia_base', 'inertia_payload',
+                     't_end_linear', 't_end_angular', 'v_max', 'w_max'):
+            np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-10,
+                                       atol=1e-12, err_msg=name)
+
+
+def test_the_relative_kinematics_match_pinocchio_frames():
+    governor = srms_governor()
+    arm = governor.arm
+    state = arm.state(CONFIG_2)
+    o_base, o_tool, o_cmd = arm.placements(CONFIG_2)
+    np.testing.assert_allclose(state.tip_in_base,
+                               o_base.rotation.T @ (o_tool.translation - o_base.translation),
+                               atol=1e-12)
+    np.testing.assert_allclose(state.rot_base_command, o_base.rotation.T @ o_cmd.rotation,
+                               atol=1e-12)
+    np.testing.assert_allclose(state.rot_tool_command, o_tool.rotation.T @ o_cmd.rotation,
+                               atol=1e-12)
