@@ -30,11 +30,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)
 
 
+DEPTH = int(os.environ.get('RMS_BENCH_DEPTH', '10'))
+
+
 def _qos():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    # the governor's command QoS (node.py): reliable, keep last 10
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    # the governor's command QoS (node.py): reliable, keep last 10 unless overridden
+    return QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def relay_main(args) -> int:
@@ -125,6 +128,7 @@ def pub_main(args) -> int:
     js_every = max(1, int(round(args.rate / JOINT_RATE)))
     start = time.monotonic()
     behind = 0
+    sent = np.zeros(args.n, dtype=np.int64)
     for k in range(args.n):
         due = start + k * period
         wait = due - time.monotonic()
@@ -134,15 +138,14 @@ def pub_main(args) -> int:
             behind += 1
         if k % js_every == 0:
             joint_state()
-        stamp = command(sticks[k])
-        if k == 0:
-            first = stamp
+        sent[k] = command(sticks[k])
     elapsed = time.monotonic() - start
     # keep joint states fresh while the last outputs drain
     for _ in range(int(args.drain * JOINT_RATE)):
         joint_state()
         time.sleep(1.0 / JOINT_RATE)
-    print(json.dumps({'published': args.n, 'seconds': elapsed, 'first_stamp_ns': first,
+    np.save(args.stamps, sent)
+    print(json.dumps({'published': args.n, 'seconds': elapsed,
                       'late_by_more_than_a_period': behind}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
@@ -221,14 +224,19 @@ def analyse(stamps: np.ndarray, received: np.ndarray, published: int) -> dict:
     return out
 
 
-def run(rate: float, n: int, node: str, rss_after: int = 0) -> dict:
+def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
+        raw: bool = False) -> dict:
     """
     Run one measurement and return its figures.
 
     :param rss_after: when > 0, sample the node's resident memory after this many commands and
         at the end (``rss_growth_mb``)
+    :param depth: history depth of the command topics, in every process (the governor through
+        its ``qos_overrides`` parameters)
+    :param raw: also return the latencies [ms] under ``latency_ms`` (a numpy array)
     """
     env = dict(os.environ)
+    env['RMS_BENCH_DEPTH'] = str(depth)
     env.setdefault('ROS_DOMAIN_ID', str(50 + os.getpid() % 50))
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '1'
     tmp = tempfile.mkdtemp(prefix='rms_bench_')
@@ -236,6 +244,11 @@ def run(rate: float, n: int, node: str, rss_after: int = 0) -> dict:
         argv = [_executable('rate_governor'), '--ros-args', '--params-file',
                 os.path.join(REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true',
                 '-p', 'command_timeout:=5.0']
+        for topic, kind in (('cmd_in', 'subscription'), ('cmd_out', 'publisher')):
+            argv += ['-p', f'qos_overrides./rate_governor/{topic}.{kind}.depth:={depth}']
+        if os.environ.get('RMS_BENCH_PROFILE'):
+            # profile the governor's process (cProfile output to that path)
+            argv = [sys.executable, '-m', 'cProfile', '-o', os.environ['RMS_BENCH_PROFILE']] + argv
         topic_in, topic_out, frame = '/rate_governor/cmd_in', '/rate_governor/cmd_out', ''
     else:
         argv = [sys.executable, os.path.abspath(__file__), 'relay']
@@ -254,9 +267,11 @@ def run(rate: float, n: int, node: str, rss_after: int = 0) -> dict:
     while not os.path.exists(ready):
         time.sleep(0.05)
     pub_out = os.path.join(tmp, 'pub.json')
+    sent = os.path.join(tmp, 'sent.npy')
     with open(pub_out, 'w') as stream:
         pub = subprocess.Popen([sys.executable, os.path.abspath(__file__), 'pub', '--topic',
-                                topic_in, '--rate', str(rate), '--n', str(n), '--frame', frame],
+                                topic_in, '--rate', str(rate), '--n', str(n), '--frame', frame,
+                                '--stamps', sent],
                                env=env, stdout=stream, stderr=subprocess.STDOUT)
     rss = []
     if rss_after:
@@ -277,10 +292,14 @@ def run(rate: float, n: int, node: str, rss_after: int = 0) -> dict:
     with open(pub_out, encoding='utf-8') as stream:
         published = json.loads(stream.read().strip().splitlines()[-1])
     data = np.load(out)
-    # the warm-up commands before the first measured one are not counted
-    counted = data['stamps'] >= published['first_stamp_ns']
+    # only outputs of the measured commands count (not the warm-up's, nor the node's own, such
+    # as the zero it publishes when commands stop)
+    counted = np.isin(data['stamps'], np.load(sent))
     result = analyse(data['stamps'][counted], data['received'][counted], n)
-    result.update(node=node, rate_hz=rate, publisher_seconds=published['seconds'],
+    result['other_outputs'] = int(np.count_nonzero(~counted))
+    if raw:
+        result['latency_ms'] = (data['received'][counted] - data['stamps'][counted]) * 1e-6
+    result.update(node=node, rate_hz=rate, depth=depth, publisher_seconds=published['seconds'],
                   publisher_late=published['late_by_more_than_a_period'])
     if rss_after:
         result.update(rss_kb=rss, rss_growth_mb=(rss[-1] - rss[0]) / 1024.0)
@@ -296,12 +315,14 @@ def main(argv=None) -> int:
     p.add_argument('--n', type=int, default=10000)
     p.add_argument('--node', choices=('governor', 'relay'), default='governor')
     p.add_argument('--rss-after', type=int, default=0)
+    p.add_argument('--depth', type=int, default=10)
     sub.add_parser('relay')
     p = sub.add_parser('pub')
     p.add_argument('--topic', required=True)
     p.add_argument('--rate', type=float, required=True)
     p.add_argument('--n', type=int, required=True)
     p.add_argument('--frame', default='')
+    p.add_argument('--stamps', required=True, help='where to save the stamps sent (.npy)')
     p.add_argument('--settle', type=float, default=2.0)
     p.add_argument('--drain', type=float, default=2.0)
     p = sub.add_parser('sub')
@@ -317,7 +338,7 @@ def main(argv=None) -> int:
         return pub_main(args)
     if args.role == 'sub':
         return sub_main(args)
-    print(json.dumps(run(args.rate, args.n, args.node, args.rss_after)))
+    print(json.dumps(run(args.rate, args.n, args.node, args.rss_after, args.depth)))
     return 0
 
 

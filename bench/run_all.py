@@ -1,10 +1,12 @@
 """
-All the benchmarks of issue #6 in one run: ``make bench`` (about 7 minutes on 2 cores).
+All the benchmarks of issue #6 in one run: ``make bench`` (about 10 minutes on 2 cores).
 
 1. core cost per command (``core.py``), 10,000 random configurations and commands;
 2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, governor and pass-through
-   relay alike (``e2e.py``);
-3. the governor's resident memory over 100,000 commands at 1 kHz.
+   relay alike (``e2e.py``): at 100 Hz in 5 alternating rounds of 2,000; 1 kHz with the
+   default depth 10 and with depth 100;
+3. the governor's resident memory over 100,000 commands at 1 kHz (depth 100), from the
+   10,000th command to the last.
 
 Prints a table and writes the figures as JSON (``--out``). Never run by the tests.
 """
@@ -18,6 +20,9 @@ import time
 
 import core
 import e2e
+
+# rounds of the 100 Hz comparison
+ROUNDS = 5
 
 
 def machine() -> dict:
@@ -56,15 +61,23 @@ def main(argv=None) -> int:
         print(f'core {name}: median {results[f"core_{name}_median_us"]:.1f} us, '
               f'p99 {results[f"core_{name}_p99_us"]:.1f} us', flush=True)
     runs = {}
-    for rate, tag in ((100.0, '100hz'), (1000.0, '1khz')):
+    # 100 Hz: governor and relay alternate in rounds, so that the machine's drift (this VM's
+    # latencies move by 20 % between minutes) falls on both alike
+    rounds = {'governor': [], 'relay': []}
+    for _ in range(ROUNDS):
+        for node in rounds:
+            rounds[node].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True))
+    for node, parts in rounds.items():
+        runs[f'{node}_100hz'] = merge(parts)
+        print(f'{node} 100hz: ' + summary(runs[f'{node}_100hz']), flush=True)
+    # 1 kHz twice: with the default depth 10, and with depth 100 on every command topic
+    # (qos_overrides for the governor), what a 1 kHz stream needs on a VM that stalls
+    for rate, tag, depth in ((1000.0, '1khz_depth10', 10), (1000.0, '1khz', 100)):
         for node in ('governor', 'relay'):
-            run = e2e.run(rate, args.n, node)
+            run = e2e.run(rate, args.n, node, depth=depth)
             runs[f'{node}_{tag}'] = run
-            print(f'{node} {tag}: ' + ', '.join(
-                f'{k} {run[k]:.3f}' if isinstance(run[k], float) else f'{k} {run[k]}'
-                for k in ('p50_ms', 'p99_ms', 'max_ms', 'lost', 'backlog_max',
-                          'latency_growth_ms') if k in run), flush=True)
-    memory = e2e.run(1000.0, args.rss_n, 'governor', rss_after=10000)
+            print(f'{node} {tag}: ' + summary(run), flush=True)
+    memory = e2e.run(1000.0, args.rss_n, 'governor', rss_after=10000, depth=100)
     runs['governor_rss'] = memory
     print(f'governor RSS over {args.rss_n} commands: {memory["rss_kb"]} kB', flush=True)
     g100, r100 = runs['governor_100hz'], runs['relay_100hz']
@@ -74,7 +87,10 @@ def main(argv=None) -> int:
         e2e_100hz_max_ms=g100.get('max_ms'), e2e_100hz_lost=g100.get('lost'),
         e2e_1khz_p50_ms=g1k.get('p50_ms'), e2e_1khz_p99_ms=g1k.get('p99_ms'),
         e2e_1khz_max_ms=g1k.get('max_ms'), e2e_1khz_lost=g1k.get('lost'),
-        e2e_1khz_backlog_max=g1k.get('backlog_max'),
+        e2e_1khz_backlog_max=g1k.get('backlog_max'), e2e_1khz_depth=100,
+        e2e_1khz_depth10_lost=runs['governor_1khz_depth10'].get('lost'),
+        e2e_1khz_depth10_p99_ms=runs['governor_1khz_depth10'].get('p99_ms'),
+        relay_1khz_depth10_lost=runs['relay_1khz_depth10'].get('lost'),
         e2e_1khz_latency_growth_ms=g1k.get('latency_growth_ms'),
         relay_100hz_p50_ms=r100.get('p50_ms'), relay_100hz_p99_ms=r100.get('p99_ms'),
         relay_1khz_p50_ms=runs['relay_1khz'].get('p50_ms'),
@@ -92,6 +108,30 @@ def main(argv=None) -> int:
     return 0
 
 
+def merge(parts) -> dict:
+    """Return one measurement from rounds: percentiles of all latencies, sums of losses."""
+    import numpy as np
+
+    latency = np.concatenate([p.pop('latency_ms') for p in parts])
+    return {'node': parts[0]['node'], 'rate_hz': parts[0]['rate_hz'], 'rounds': len(parts),
+            'published': sum(p['published'] for p in parts),
+            'received': sum(p['received'] for p in parts),
+            'lost': sum(p['lost'] for p in parts),
+            'p50_ms': float(np.percentile(latency, 50)),
+            'p99_ms': float(np.percentile(latency, 99)), 'max_ms': float(np.max(latency)),
+            'mean_ms': float(np.mean(latency)),
+            'backlog_max': max(p.get('backlog_max', 0) for p in parts),
+            'latency_growth_ms': max(p.get('latency_growth_ms', 0.0) for p in parts),
+            'p50_ms_per_round': [p.get('p50_ms') for p in parts]}
+
+
+def summary(run: dict) -> str:
+    """Return one line of a measurement's figures."""
+    return ', '.join(f'{k} {run[k]:.3f}' if isinstance(run[k], float) else f'{k} {run[k]}'
+                     for k in ('p50_ms', 'p99_ms', 'max_ms', 'lost', 'backlog_max',
+                               'latency_growth_ms') if k in run)
+
+
 def table(r: dict) -> str:
     """Return the README's performance table for the results."""
     def f(x, digits=3):
@@ -107,8 +147,10 @@ def table(r: dict) -> str:
         f'| core step, rigid_stop: median / p99 [us] | {f(r["core_rigid_stop_median_us"], 1)}'
         f' / {f(r["core_rigid_stop_p99_us"], 1)} | | median <= 1000 |',
     ]
+    g1k10, r1k10 = r['runs']['governor_1khz_depth10'], r['runs']['relay_1khz_depth10']
     for tag, g, rl, target in (('100 Hz', g100, r100, 'p99 <= 2 ms'),
-                               ('1 kHz', g1k, r1k, 'no loss, no growing backlog')):
+                               ('1 kHz, depth 10', g1k10, r1k10, ''),
+                               ('1 kHz, depth 100', g1k, r1k, 'no loss, no growing backlog')):
         rows.append(f'| {tag}: p50 / p99 / max [ms] | {f(g.get("p50_ms"))} / '
                     f'{f(g.get("p99_ms"))} / {f(g.get("max_ms"))} | {f(rl.get("p50_ms"))} / '
                     f'{f(rl.get("p99_ms"))} / {f(rl.get("max_ms"))} | {target} |')

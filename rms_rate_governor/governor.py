@@ -140,6 +140,9 @@ class Governor:
             est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
         if why:
             return Allowed(0.0, est, 'estimator', why)
+        if not (est.scale_limit >= 0.0 and math.isfinite(est.scale_limit)):
+            return Allowed(0.0, est, 'estimator',
+                           f'{cfg.estimator} gave no finite speed ({est.scale_limit!r})')
         scale, binding = est.scale_limit, 'estimator'
         if v_norm > 0.0 and cfg.max_linear_speed / v_norm < scale:
             scale, binding = cfg.max_linear_speed / v_norm, 'linear_cap'

@@ -7,6 +7,7 @@ maximum safe twist and /diagnostics. All arithmetic is in the core.
 
 import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
@@ -15,7 +16,9 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
+    ReliabilityPolicy
+from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -33,6 +36,8 @@ _TYPES = {
 }
 # How often the command watchdog looks for a command timeout [s].
 WATCHDOG_PERIOD = 0.02
+QOS_OVERRIDES = 'qos_overrides.'
+LOG_THROTTLE = 1.0
 DIAGNOSTIC_NAME = 'rate_governor: payload rate limit'
 
 
@@ -59,6 +64,14 @@ def _fill(twist, values) -> None:
     twist.angular.x, twist.angular.y, twist.angular.z = (float(x) for x in values[3:])
 
 
+def _check_command_qos(qos: QoSProfile) -> SetParametersResult:
+    """Accept a command topic's QoS after its overrides when it keeps at least one message."""
+    if qos.history == HistoryPolicy.KEEP_LAST and qos.depth < 1:
+        return SetParametersResult(successful=False,
+                                   reason=f'depth must be at least 1, got {qos.depth}')
+    return SetParametersResult(successful=True)
+
+
 def _float(x: float) -> str:
     return 'nan' if not math.isfinite(x) else f'{x:.6g}'
 
@@ -73,14 +86,27 @@ class RateGovernorNode(Node):
         self.config = build_config(self._current_values())
         self.governor = build_governor(self.config)
         self.governor.warm()
+        self._last_log = {}
         self.monitor = JointStateMonitor(self.config.joint_names,
                                          self.config.joint_state_timeout)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.msg_type = TwistStamped if self.config.stamped else Twist
         command_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.cmd_pub = self.create_publisher(self.msg_type, '~/cmd_out', command_qos)
-        self.limit_pub = self.create_publisher(TwistStamped, '~/max_safe_twist', command_qos)
+        # history, depth and reliability of the command topics can be set at start-up the
+        # standard way, e.g. -p qos_overrides./rate_governor/cmd_in.subscription.depth:=100
+        overridable = QoSOverridingOptions.with_default_policies(callback=_check_command_qos)
+        try:
+            self.cmd_pub = self.create_publisher(self.msg_type, '~/cmd_out', command_qos,
+                                                 qos_overriding_options=overridable)
+            self.limit_pub = self.create_publisher(TwistStamped, '~/max_safe_twist',
+                                                   command_qos,
+                                                   qos_overriding_options=overridable)
+            self.cmd_sub = self.create_subscription(
+                self.msg_type, '~/cmd_in', self._on_command, command_qos,
+                qos_overriding_options=overridable)
+        except (InvalidQosOverridesError, ValueError, KeyError, TypeError) as err:
+            raise ParameterError(f'invalid qos_overrides of a command topic: {err}') from err
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.description_pub = None
         if self.config.publish_robot_description:
@@ -91,8 +117,6 @@ class RateGovernorNode(Node):
         self.joint_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state,
                                                   qos_profile_sensor_data)
-        self.cmd_sub = self.create_subscription(self.msg_type, '~/cmd_in', self._on_command,
-                                                command_qos)
         self.last: Governed = zero(ERROR, 'no command received yet')
         self.last_command_time = None
         self.timed_out = True
@@ -115,6 +139,9 @@ class RateGovernorNode(Node):
     def _validate_parameters(self, parameters) -> SetParametersResult:
         values = self._current_values()
         for param in parameters:
+            if param.name.startswith(QOS_OVERRIDES):
+                # read-only, declared by rclpy when the topics are created
+                continue
             if param.name not in SPECS:
                 return SetParametersResult(successful=False,
                                            reason=f'unknown parameter {param.name!r}')
@@ -127,6 +154,9 @@ class RateGovernorNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters) -> None:
+        parameters = [p for p in parameters if not p.name.startswith(QOS_OVERRIDES)]
+        if not parameters:
+            return
         old = self.config
         self.config = build_config(self._current_values())
         self.governor.config = self.config
@@ -138,12 +168,28 @@ class RateGovernorNode(Node):
         names = ', '.join(p.name for p in parameters)
         self.get_logger().info(f'parameters changed: {names}')
 
+    def _log_throttled(self, level: str, text: str) -> None:
+        """
+        Log at most once per second per level.
+
+        rclpy's own ``throttle_duration_sec`` inspects the caller's stack frame on every call,
+        even a suppressed one: about 150 us, more than governing the command.
+        """
+        now = time.monotonic()
+        if now - self._last_log.get(level, -math.inf) >= LOG_THROTTLE:
+            self._last_log[level] = now
+            # one call site per severity: rclpy refuses a severity change at a call site
+            if level == 'error':
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
+
     def _on_joint_state(self, msg: JointState) -> None:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         why = self.monitor.update(msg.name, msg.position, stamp if stamp > 0.0 else None,
                                   self._now())
         if why:
-            self.get_logger().warning(f'dropped joint state: {why}', throttle_duration_sec=1.0)
+            self._log_throttled('warning', f'dropped joint state: {why}')
 
     def _on_command(self, msg) -> None:
         twist = msg.twist if self.config.stamped else msg
@@ -190,7 +236,7 @@ class RateGovernorNode(Node):
         changed = result.level != self.last.level or result.reason != self.last.reason
         self.last = result
         if result.level == ERROR:
-            self.get_logger().error(f'output zeroed: {result.reason}', throttle_duration_sec=1.0)
+            self._log_throttled('error', f'output zeroed: {result.reason}')
         if changed and result.level != self.last_published_level:
             self._publish_diagnostics()
 

@@ -232,3 +232,13 @@ def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
     parallel_part(out.twist, reachable)
     out = five.step(q5, lost)
     assert out.level == ERROR and 'not reachable' in out.reason
+
+
+def test_an_estimator_without_a_finite_speed_gives_zero():
+    # Whatever goes wrong inside an estimator, a speed that is not finite is never published.
+    gov = srms_governor(mode='proportional')
+    for bad in (math.inf, math.nan):
+        gov._paper_scale = lambda *args, bad=bad: (bad, '')
+        out = gov.step(CONFIG_2, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+        assert out.level == ERROR and not out.twist.any()
+        assert 'gave no finite speed' in out.reason

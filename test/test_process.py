@@ -179,3 +179,30 @@ def test_stamped_twists_and_frame_check():
         code = stop_process(proc)
         rclpy.try_shutdown(context=ctx)
     assert code == 0, open(log).read()
+
+
+def test_command_qos_overrides_are_taken_and_checked():
+    # The command topics take the standard qos_overrides parameters (depth for a 1 kHz
+    # stream, say); a depth that keeps no message stops the node with the reason.
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    depth = 'qos_overrides./rate_governor/cmd_in.subscription.depth'
+    # stamped: TwistStamped topics, apart from the module's Twist governor
+    proc, log = start_process(governor_args(f'{depth}:=200', 'mode:=clip', 'stamped:=true'))
+    probe = Probe(ctx, stamped=True)
+    try:
+        assert probe.wait_connected(30.0), open(log).read()
+        probe.q = list(CONFIG_1)
+        probe.spin_for(0.3)
+        assert probe.command_and_wait([0.01, 0, 0, 0, 0, 0]) == \
+            pytest.approx((0.01, 0, 0, 0, 0, 0), rel=1e-12)
+    finally:
+        probe.destroy()
+        code = stop_process(proc)
+        rclpy.try_shutdown(context=ctx)
+    assert code == 0, open(log).read()
+    bad, bad_log = start_process(governor_args(f'{depth}:=0'))
+    assert bad.wait(60) == 1
+    text = open(bad_log).read()
+    assert 'invalid qos_overrides of a command topic' in text and 'depth must be at least 1' \
+        in text, text
