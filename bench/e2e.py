@@ -41,30 +41,51 @@ def _qos():
 
 
 def relay_main(args) -> int:
-    """Run a pass-through node written like the governor: same rclpy, QoS and message work."""
+    """
+    Run a pass-through node written like the governor, without its math.
+
+    The same rclpy, executor and QoS, and the same traffic: it takes the joint states (keeping
+    the latest positions) and each command, and publishes ``~/cmd_out`` and
+    ``~/max_safe_twist``, both copies of the command with its stamp.
+    """
     import rclpy
     from geometry_msgs.msg import TwistStamped
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    def fill(out, stamp, frame, values):
+        out.header.stamp = stamp
+        out.header.frame_id = frame
+        o = out.twist
+        o.linear.x, o.linear.y, o.linear.z = (float(x) for x in values[:3])
+        o.angular.x, o.angular.y, o.angular.z = (float(x) for x in values[3:])
 
     class Relay(Node):
         def __init__(self):
             super().__init__('relay')
+            self.q = None
             self.pub = self.create_publisher(TwistStamped, '~/cmd_out', _qos())
+            self.limit_pub = self.create_publisher(TwistStamped, '~/max_safe_twist', _qos())
+            self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+                                     qos_profile_sensor_data)
             self.sub = self.create_subscription(TwistStamped, '~/cmd_in', self.on_command,
                                                 _qos())
+
+        def on_joint_state(self, msg):
+            self.q = list(msg.position)
 
         def on_command(self, msg):
             t = msg.twist
             values = (t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
                       t.angular.z)
             out = TwistStamped()
-            out.header.stamp = msg.header.stamp
-            out.header.frame_id = msg.header.frame_id
-            o = out.twist
-            o.linear.x, o.linear.y, o.linear.z = (float(x) for x in values[:3])
-            o.angular.x, o.angular.y, o.angular.z = (float(x) for x in values[3:])
+            fill(out, msg.header.stamp, msg.header.frame_id, values)
             self.pub.publish(out)
+            limit = TwistStamped()
+            fill(limit, msg.header.stamp, msg.header.frame_id, values)
+            self.limit_pub.publish(limit)
 
     rclpy.init()
     node = Relay()

@@ -1,7 +1,7 @@
 """
 All the benchmarks of issue #6 in one run: ``make bench`` (about 10 minutes on 2 cores).
 
-1. core cost per command (``core.py``), 10,000 random configurations and commands;
+1. core cost per command (``core.py``), 10,000 random configurations and commands, three times;
 2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, governor and pass-through
    relay alike (``e2e.py``): at 100 Hz in 5 alternating rounds of 2,000; 1 kHz with the
    default depth 10 and with depth 100;
@@ -55,11 +55,15 @@ def main(argv=None) -> int:
     started = time.monotonic()
     results = {'machine': machine()}
     for name in ('paper', 'rigid_stop'):
-        t = core.measure(name, args.n, 1)
-        results[f'core_{name}_median_us'] = core.percentile(t, 50)
-        results[f'core_{name}_p99_us'] = core.percentile(t, 99)
+        # three repeats (seeds 1 to 3): this VM's speed drifts by a third between minutes;
+        # the figures are those of the repeat with the middle median
+        repeats = sorted((core.percentile(t, 50), core.percentile(t, 99))
+                         for t in (core.measure(name, args.n, seed) for seed in (1, 2, 3)))
+        results[f'core_{name}_median_us'], results[f'core_{name}_p99_us'] = repeats[1]
+        results[f'core_{name}_repeats'] = repeats
         print(f'core {name}: median {results[f"core_{name}_median_us"]:.1f} us, '
-              f'p99 {results[f"core_{name}_p99_us"]:.1f} us', flush=True)
+              f'p99 {results[f"core_{name}_p99_us"]:.1f} us (medians of the repeats '
+              f'{", ".join(f"{m:.1f}" for m, _ in repeats)})', flush=True)
     runs = {}
     # 100 Hz: governor and relay alternate in rounds, so that the machine's drift (this VM's
     # latencies move by 20 % between minutes) falls on both alike
