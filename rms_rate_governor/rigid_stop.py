@@ -153,8 +153,7 @@ def predict_stop(h: np.ndarray, jac: np.ndarray, tau: np.ndarray,
     zeros = np.zeros((n, n, n))
     distance, angle, time, events, stopped, _ = stop_kernel.braked_stop(
         np.asarray(h, dtype=float), zeros, zeros, np.asarray(jac, dtype=float),
-        np.asarray(tau, dtype=float), np.asarray(qdot0, dtype=float), math.inf, _MAX_EVENTS,
-        np.zeros(n))
+        np.asarray(tau, dtype=float), np.asarray(qdot0, dtype=float), math.inf, _MAX_EVENTS)
     return StopPrediction(distance, angle, time, events, stopped)
 
 
@@ -209,8 +208,6 @@ def safe_scale(chain: FloatingChain, arm: ArmModel, q: np.ndarray, jac: np.ndarr
     if linear.distance <= 0.0 and linear.angle <= 0.0:
         return SafeScale(0.0, None, linear, 0, 'rigid_stop predicts no motion along the command')
     p0, r0 = arm.relative_pose(q)
-    n = len(tau)
-    centre = np.zeros(n)
 
     def allowed_for(travel: float, turn: float, scale: float) -> float:
         # the scale the stop at ``scale`` allows, were the travel ~ scale^2 from there on
@@ -220,7 +217,7 @@ def safe_scale(chain: FloatingChain, arm: ArmModel, q: np.ndarray, jac: np.ndarr
     def run(scale: float):
         distance, angle, time, events, stopped, dq = stop_kernel.braked_stop(
             h, dh, gamma, jac, tau, scale * qdot_unit,
-            scale * linear.time / STEPS_PER_STOP, 64 * STEPS_PER_STOP, centre)
+            scale * linear.time / STEPS_PER_STOP, 64 * STEPS_PER_STOP)
         if stopped and np.any(dq):
             # the exact kinematics at the end of the stop scale the path's excursions
             p1, r1 = arm.relative_pose(q + dq)

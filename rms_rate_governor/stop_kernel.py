@@ -176,7 +176,7 @@ def _phase(h, c, tau, moving, signs):
 
 @numba.njit(cache=True)
 def _dynamics(h0, dh, gamma, dq, qdot):
-    """Return ``H`` at ``dq`` from the model's centre (first order) and the Christoffel terms."""
+    """Return ``H`` at joint motion ``dq`` (first order) and the Christoffel terms at ``qdot``."""
     n = qdot.shape[0]
     h = np.empty((n, n))
     for i in range(n):
@@ -200,7 +200,7 @@ def _dynamics(h0, dh, gamma, dq, qdot):
 
 
 @numba.njit(cache=True)
-def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps, centre):
+def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps):
     """
     Integrate the braked stop from joint rates ``qdot0``.
 
@@ -213,9 +213,6 @@ def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps, centre):
     :param dt_max: longest step; with constant inertia and no velocity-product terms the
         accelerations are constant between events and any step is exact
     :param max_steps: steps before giving up
-    :param centre: the joint motion from the start at which ``h0``, ``dh``, ``gamma`` and
-        ``jac`` were taken (a model centred on the middle of the stop is accurate to second
-        order in its travel)
     :returns: (distance, angle, time, events, stopped, final joint motion)
     """
     n = tau.shape[0]
@@ -235,7 +232,7 @@ def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps, centre):
     angle = 0.0
     events = 0
     for _ in range(max_steps):
-        h, c = _dynamics(h0, dh, gamma, dq - centre, qdot)
+        h, c = _dynamics(h0, dh, gamma, dq, qdot)
         acc, slipping, signs, ok = _phase(h, c, tau, slipping, signs)
         if not ok:
             return distance, angle, t, events, False, dq
@@ -246,7 +243,7 @@ def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps, centre):
             # midpoint: the accelerations at the middle of the step, same stick-slip set
             half = 0.5 * dt
             h, c = _dynamics(h0, dh, gamma,
-                             dq - centre + qdot * half + (0.5 * half * half) * acc,
+                             dq + qdot * half + (0.5 * half * half) * acc,
                              qdot + acc * half)
             acc = _slipping_accelerations(h, c, tau, slipping, signs)
             dt, k = _next_event(qdot, acc, slipping, signs, dt_max)
