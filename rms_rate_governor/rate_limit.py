@@ -49,7 +49,8 @@ class Estimate:
     :param w_max: maximum safe rotational speed about ``w_hat`` [rad/s]
     :param scale_limit: the largest multiple of the twist the estimator allows, both limits,
         brake delay and speed margin included (filled in by the governor)
-    :param stop: the ``rigid_stop`` prediction at unit scale, when that estimator ran
+    :param stop: the ``rigid_stop`` nonlinear stop at the allowed scale (before the speed
+        margin), when that estimator ran
     """
 
     joint_rates: np.ndarray
