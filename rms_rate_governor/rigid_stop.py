@@ -122,18 +122,14 @@ class FloatingChain:
         """
         from . import stop_kernel
 
+        q = np.asarray(q, dtype=float)
         n = len(self.idx_q)
         nv = self.model.nv
         masses = np.empty((n + 1, nv, nv))
-        cfg = self._configuration(q)
-        masses[0] = pin.crba(self.model, self.data, cfg)
-        for k, i in enumerate(self.idx_q):
-            moved = cfg.copy()
-            if self.continuous[k]:
-                moved[i], moved[i + 1] = math.cos(q[k] + _FD_STEP), math.sin(q[k] + _FD_STEP)
-            else:
-                moved[i] += _FD_STEP
-            masses[k + 1] = pin.crba(self.model, self.data, moved)
+        # the configuration itself, then each joint moved by the step (_configuration handles
+        # continuous joints)
+        for k, moved in enumerate([q] + [q + _FD_STEP * e for e in np.eye(n)]):
+            masses[k] = pin.crba(self.model, self.data, self._configuration(moved))
         return stop_kernel.local_model(masses, self.idx_v, _FD_STEP)
 
 
