@@ -18,10 +18,14 @@ from . import kernels
 from .model import ArmModel, ArmState
 from .params import GovernorConfig
 from .rate_limit import Estimate, SIGN_ZERO_RELATIVE
-from .rigid_stop import delayed_speed, FloatingChain, safe_scale
+from .rigid_stop import FloatingChain, safe_scale
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+# what sets an allowed scale, indexed by kernels.cap_scale's codes
+BINDINGS = ('estimator', 'linear_cap', 'angular_cap', 'joint_rate')
+_MODES = {'clip': kernels.CLIP, 'proportional': kernels.PROPORTIONAL,
+          'full_deflection': kernels.FULL_DEFLECTION}
 # Scales this close to 1 count as "not limited".
 _UNLIMITED = 1.0 - 1e-9
 _ZERO6 = np.zeros(6)
@@ -79,6 +83,61 @@ def zero(level: int, reason: str) -> Governed:
                     scale=0.0 if level == ERROR else 1.0)
 
 
+def pack_parameters(cfg: GovernorConfig) -> np.ndarray:
+    """Return the parameters of :func:`kernels.paper_step` packed as it reads them."""
+    k = kernels
+    n = len(cfg.joint_names)
+    prm = np.zeros(k.P_JOINTS + 2 * n)
+    for index, value in (
+            (k.P_MODE, _MODES[cfg.mode]), (k.P_LINEAR_FULL_SCALE, cfg.linear_full_scale),
+            (k.P_ANGULAR_FULL_SCALE, cfg.angular_full_scale),
+            (k.P_MAX_LINEAR, cfg.max_linear_speed), (k.P_MAX_ANGULAR, cfg.max_angular_speed),
+            (k.P_DAMPING, cfg.singularity_damping),
+            (k.P_DIRECTION_TOLERANCE, cfg.direction_tolerance),
+            (k.P_STOP_DISTANCE, cfg.stop_distance), (k.P_STOP_ANGLE, cfg.stop_angle),
+            (k.P_DELAY, cfg.brake_delay), (k.P_MARGIN, cfg.speed_margin),
+            (k.P_THRESHOLD, cfg.full_deflection_threshold),
+            (k.P_NOMINAL_LINEAR, cfg.nominal_linear_speed),
+            (k.P_NOMINAL_ANGULAR, cfg.nominal_angular_speed),
+            (k.P_SIGN_ZERO, SIGN_ZERO_RELATIVE), (k.P_UNLIMITED, _UNLIMITED),
+            (k.P_BASE_MASS, cfg.base.mass), (k.P_PAYLOAD_MASS, cfg.payload.mass)):
+        prm[index] = value
+    prm[k.P_BASE_COM:k.P_BASE_COM + 3] = cfg.base.com
+    prm[k.P_BASE_INERTIA:k.P_BASE_INERTIA + 9] = np.ravel(cfg.base.inertia)
+    prm[k.P_PAYLOAD_COM:k.P_PAYLOAD_COM + 3] = cfg.payload.com
+    prm[k.P_PAYLOAD_INERTIA:k.P_PAYLOAD_INERTIA + 9] = np.ravel(cfg.payload.inertia)
+    prm[k.P_JOINTS:k.P_JOINTS + n] = cfg.brake_torques
+    prm[k.P_JOINTS + n:] = cfg.joint_rate_limits
+    return prm
+
+
+def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,
+              x: np.ndarray, scale_limit: float) -> Estimate:
+    """Return the Estimate of :func:`kernels.paper_estimate`'s results."""
+    f_max, t_max, i_base, i_payload, t_lin, t_ang, v_max, w_max = x.tolist()[:8]
+    return Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
+                    f_max=f_max, t_max=t_max, inertia_base=i_base, inertia_payload=i_payload,
+                    t_end_linear=t_lin, t_end_angular=t_ang, v_max=v_max, w_max=w_max,
+                    scale_limit=scale_limit)
+
+
+def _full_note(full: int) -> str:
+    """Say which parts are at full deflection (bit 0 linear, bit 1 angular)."""
+    return ', '.join(f'{label} full deflection'
+                     for bit, label in ((1, 'linear'), (2, 'angular')) if full & bit)
+
+
+def _governed(out: np.ndarray, max_safe: np.ndarray, scale: float, limited: bool,
+              binding: str, note: str, v_max: float, w_max: float,
+              estimate: Optional[Estimate]) -> Governed:
+    """Return a governed (not zeroed) output with its level and reason."""
+    level, reason = (WARN, f'limited by {binding}') if limited else (OK, 'within limits')
+    if note:
+        reason = f'{reason} ({note})'
+    return Governed(twist=out, max_safe=max_safe, level=level, reason=reason, scale=scale,
+                    v_max=v_max, w_max=w_max, binding=binding, estimate=estimate)
+
+
 class Governor:
     """
     The rate governor's core: no ROS, numpy in, numpy out.
@@ -92,6 +151,8 @@ class Governor:
         self.config = config
         self._chain = None
         self._chain_key = None
+        self._packed = None
+        self._packed_for = None
 
     def warm(self) -> None:
         """
@@ -122,35 +183,36 @@ class Governor:
             base.inertia, payload.mass, payload.com, payload.inertia, state.rot_base_command,
             state.rot_tool_command, state.tip_in_base, cfg.stop_distance, cfg.stop_angle,
             SIGN_ZERO_RELATIVE, cfg.joint_rate_limits)
-        f_max, t_max, i_base, i_payload, t_lin, t_ang, v_max, w_max, total, v_norm, w_norm, \
-            rate_bound = x.tolist()
-        paper = cfg.estimator != 'rigid_stop'
-        scale_limit, why = self._paper_scale(x, v_norm, w_norm) if paper else (math.nan, '')
-        est = Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
-                       f_max=f_max, t_max=t_max, inertia_base=i_base, inertia_payload=i_payload,
-                       t_end_linear=t_lin, t_end_angular=t_ang, v_max=v_max, w_max=w_max,
-                       scale_limit=scale_limit)
-        if not (math.isfinite(residual) and math.isfinite(total)):
-            return Allowed(0.0, est, 'estimator', 'non-finite joint rates (singular Jacobian)')
-        if residual > cfg.direction_tolerance:
-            return Allowed(0.0, est, 'estimator',
-                           f'direction not reachable at this configuration (residual '
-                           f'{residual:.3g} > {cfg.direction_tolerance:g}: singular)')
-        if not paper:
-            est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
+        est = _estimate(qdot, residual, brake, wrench, x, math.nan)
+        v_norm, w_norm, rate_bound = x[9], x[10], x[11]
+        why = self._unusable(residual, x[8])
+        if not why:
+            if cfg.estimator == 'rigid_stop':
+                est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
+            else:
+                est.scale_limit, why = self._paper_scale(x, v_norm, w_norm)
+        why = why or self._no_finite_speed(est.scale_limit)
         if why:
             return Allowed(0.0, est, 'estimator', why)
-        if not (est.scale_limit >= 0.0 and math.isfinite(est.scale_limit)):
-            return Allowed(0.0, est, 'estimator',
-                           f'{cfg.estimator} gave no finite speed ({est.scale_limit!r})')
-        scale, binding = est.scale_limit, 'estimator'
-        if v_norm > 0.0 and cfg.max_linear_speed / v_norm < scale:
-            scale, binding = cfg.max_linear_speed / v_norm, 'linear_cap'
-        if w_norm > 0.0 and cfg.max_angular_speed / w_norm < scale:
-            scale, binding = cfg.max_angular_speed / w_norm, 'angular_cap'
-        if rate_bound < scale:
-            scale, binding = rate_bound, 'joint_rate'
-        return Allowed(scale, est, binding, '')
+        scale, binding = kernels.cap_scale(est.scale_limit, v_norm, w_norm,
+                                           cfg.max_linear_speed, cfg.max_angular_speed,
+                                           rate_bound)
+        return Allowed(scale, est, BINDINGS[binding], '')
+
+    def _unusable(self, residual: float, total: float) -> str:
+        """Say why an estimate's joint rates cannot be used ('' when they can)."""
+        if not (math.isfinite(residual) and math.isfinite(total)):
+            return 'non-finite joint rates (singular Jacobian)'
+        if residual > self.config.direction_tolerance:
+            return (f'direction not reachable at this configuration (residual {residual:.3g} > '
+                    f'{self.config.direction_tolerance:g}: singular)')
+        return ''
+
+    def _no_finite_speed(self, scale_limit: float) -> str:
+        """Say that the estimator's scale is not a speed ('' when it is)."""
+        if scale_limit >= 0.0 and math.isfinite(scale_limit):
+            return ''
+        return f'{self.config.estimator} gave no finite speed ({scale_limit!r})'
 
     def _paper_scale(self, x: np.ndarray, v_norm: float, w_norm: float) -> Tuple[float, str]:
         """
@@ -160,21 +222,16 @@ class Governor:
         """
         cfg = self.config
         f_max, t_max, v_max, w_max = x[0], x[1], x[6], x[7]
-        scale = math.inf
-        if v_norm > 0.0:
-            if not v_max > 0.0:
-                return math.nan, ('the brakes cannot resist translation along the command '
-                                  f'(F_max = {f_max:.4g} N)')
-            # the paper's travel grows as (speed / V_max)^2 limit
-            scale = delayed_speed(cfg.stop_distance * (v_norm / v_max) ** 2,
-                                  cfg.stop_distance, cfg.brake_delay, v_norm)
-        if w_norm > 0.0:
-            if not w_max > 0.0:
-                return math.nan, ('the brakes cannot resist rotation about the command '
-                                  f'(T_max = {t_max:.4g} N m)')
-            scale = min(scale, delayed_speed(cfg.stop_angle * (w_norm / w_max) ** 2,
-                                             cfg.stop_angle, cfg.brake_delay, w_norm))
-        return cfg.speed_margin * scale, ''
+        scale = kernels.paper_scale(v_norm, w_norm, v_max, w_max, cfg.stop_distance,
+                                    cfg.stop_angle, cfg.brake_delay, cfg.speed_margin)
+        if math.isnan(scale):
+            if v_norm > 0.0 and not v_max > 0.0:
+                return scale, ('the brakes cannot resist translation along the command '
+                               f'(F_max = {f_max:.4g} N)')
+            if w_norm > 0.0 and not w_max > 0.0:
+                return scale, ('the brakes cannot resist rotation about the command '
+                               f'(T_max = {t_max:.4g} N m)')
+        return scale, ''
 
     def _rigid_stop(self, state: ArmState, direction: np.ndarray, est: Estimate,
                     v_norm: float, w_norm: float):
@@ -211,6 +268,41 @@ class Governor:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.arm.n,) or not math.isfinite(q.sum()):
             return zero(ERROR, 'non-finite joint state')
+        if self.config.estimator == 'paper':
+            return self._compiled_step(q, cmd)
+        return self._step(q, cmd)
+
+    def _compiled_step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
+        """
+        Govern one validated command with the paper's estimator in one compiled call.
+
+        :func:`kernels.paper_step` is :meth:`_step` compiled: ``test_governor`` holds the two
+        equal, reasons included: a refused direction is worded by the checks of :meth:`allowed`.
+        """
+        cfg = self.config
+        if self._packed_for is not cfg:
+            self._packed, self._packed_for = pack_parameters(cfg), cfg
+        code, out, max_safe, scale, limited, allowed, binding, full, v_max, w_max, \
+            scale_limit, qdot, residual, brake, wrench, x = kernels.paper_step(
+                *self.arm.frame_data(q), cmd, self._packed)
+        if code == kernels.NO_MOTION:
+            return zero(OK, 'no motion commanded')
+        if code == kernels.NON_FINITE_JACOBIAN:
+            return zero(ERROR, 'non-finite Jacobian')
+        if code == kernels.REFUSED:
+            return zero(ERROR, self._unusable(residual, x[8]) or
+                        self._paper_scale(x, x[9], x[10])[1] or
+                        self._no_finite_speed(scale_limit))
+        est = _estimate(qdot, residual, brake, wrench, x, scale_limit)
+        if cfg.mode == 'clip':
+            note = 'clipped' if allowed < 1 else ''
+        else:
+            note = _full_note(full)
+        return _governed(out, max_safe, scale, limited, BINDINGS[binding], note, v_max, w_max,
+                         est)
+
+    def _step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
+        """Govern one validated command: the readable path, and the only one of rigid_stop."""
         cfg = self.config
         if cfg.mode == 'clip':
             intent = cmd
@@ -256,31 +348,18 @@ class Governor:
             lengths are each stick's maximum safe speed
         """
         cfg = self.config
-        mode = kernels.PROPORTIONAL if cfg.mode == 'proportional' else kernels.FULL_DEFLECTION
         candidate, asked, full = kernels.mode_candidate(
-            stick, fastest, mode, cfg.full_deflection_threshold, cfg.nominal_linear_speed,
-            cfg.nominal_angular_speed)
-        notes = [f'{label} full deflection' for bit, label in ((1, 'linear'), (2, 'angular'))
-                 if full & bit]
-        return candidate, asked, ', '.join(notes)
+            stick, fastest, _MODES[cfg.mode], cfg.full_deflection_threshold,
+            cfg.nominal_linear_speed, cfg.nominal_angular_speed)
+        return candidate, asked, _full_note(full)
 
     def _finish(self, candidate: np.ndarray, request: np.ndarray, first: Allowed,
                 second: Allowed, note: str) -> Governed:
         """Apply the final allowed scale and fill in the status."""
         out, max_safe, scale, limited = kernels.finish(candidate, request, second.scale,
                                                        _UNLIMITED)
-        if limited:
-            level = WARN
-            reason = f'limited by {second.binding}'
-        else:
-            level = OK
-            reason = 'within limits'
-        if note:
-            reason = f'{reason} ({note})'
-        est = first.estimate
-        return Governed(twist=out, max_safe=max_safe, level=level, reason=reason,
-                        scale=scale, v_max=est.v_max, w_max=est.w_max,
-                        binding=second.binding, estimate=second.estimate)
+        return _governed(out, max_safe, scale, limited, second.binding, note,
+                         first.estimate.v_max, first.estimate.w_max, second.estimate)
 
 
 class JointStateMonitor:

@@ -2,9 +2,11 @@
 The per-command arithmetic of the governor, compiled by numba.
 
 Every command runs the Jacobian's damped pseudo-inverse and the paper's estimator on 6-vectors
-and 6 x N matrices. In numpy each small operation costs a microsecond or more of call overhead;
-here the whole chain is one call. :mod:`rate_limit` keeps the readable numpy version of the same
-formulas, and the tests hold the two equal.
+and 6 x N matrices. In numpy each small operation costs a microsecond or more of call overhead,
+and each Python step between them more when the process wakes up for a command with its caches
+cold. Here each piece is one call, and :func:`paper_step` chains them all: from pinocchio's frame
+data to the governed command. :mod:`rate_limit` keeps the readable numpy version of the
+formulas and ``Governor._step`` the readable chain; the tests hold each pair equal.
 """
 
 import math
@@ -326,3 +328,180 @@ def parallel_ratio(a, b):
     if na > 0.0 and nb > 0.0 and np.sum(a * b) >= (1.0 - 1e-12) * na * nb:
         return nb / na
     return 0.0
+
+
+@numba.njit(cache=True)
+def delayed_speed(unit_travel, limit, delay, speed_per_scale):
+    """
+    Return the largest scale ``s`` with ``s v t_d + D s^2 <= limit`` (closed form).
+
+    :param unit_travel: ``D``, the braked travel at unit scale [m or rad]
+    :param limit: allowed travel [m or rad]
+    :param delay: brake delay ``t_d`` [s], during which the tool keeps its speed
+    :param speed_per_scale: ``v``, the speed at unit scale [m/s or rad/s]
+    """
+    b = delay * speed_per_scale
+    if unit_travel <= 0.0:
+        return math.inf if b <= 0.0 else limit / b
+    return (-b + math.sqrt(b * b + 4.0 * unit_travel * limit)) / (2.0 * unit_travel)
+
+
+@numba.njit(cache=True)
+def paper_scale(v_norm, w_norm, v_max, w_max, stop_distance, stop_angle, delay, margin):
+    """
+    Return the paper's allowed multiple of a twist (brake delay and margin included).
+
+    The paper's travel grows as the square of speed / V_max. NaN when a commanded part has no
+    positive safe speed (the brakes cannot resist it).
+    """
+    scale = math.inf
+    if v_norm > 0.0:
+        if not v_max > 0.0:
+            return math.nan
+        scale = delayed_speed(stop_distance * (v_norm / v_max) ** 2, stop_distance, delay,
+                              v_norm)
+    if w_norm > 0.0:
+        if not w_max > 0.0:
+            return math.nan
+        scale = min(scale, delayed_speed(stop_angle * (w_norm / w_max) ** 2, stop_angle, delay,
+                                         w_norm))
+    return margin * scale
+
+
+# what sets an allowed scale, as cap_scale returns it (governor.BINDINGS names them)
+ESTIMATOR, LINEAR_CAP, ANGULAR_CAP, JOINT_RATE = 0, 1, 2, 3
+
+
+@numba.njit(cache=True)
+def cap_scale(scale, v_norm, w_norm, max_linear, max_angular, rate_bound):
+    """Return the estimator's scale lowered by the speed caps and joint-rate limits, and why."""
+    binding = ESTIMATOR
+    if v_norm > 0.0 and max_linear / v_norm < scale:
+        scale, binding = max_linear / v_norm, LINEAR_CAP
+    if w_norm > 0.0 and max_angular / w_norm < scale:
+        scale, binding = max_angular / w_norm, ANGULAR_CAP
+    if rate_bound < scale:
+        scale, binding = rate_bound, JOINT_RATE
+    return scale, binding
+
+
+@numba.njit(cache=True)
+def fill_configuration(out, q, plain_q, plain_k, spun_q, spun_k):
+    """Write joint positions into pinocchio's configuration vector (cos, sin when continuous)."""
+    for i in range(plain_q.shape[0]):
+        out[plain_q[i]] = q[plain_k[i]]
+    for i in range(spun_q.shape[0]):
+        out[spun_q[i]] = math.cos(q[spun_k[i]])
+        out[spun_q[i] + 1] = math.sin(q[spun_k[i]])
+
+
+# The packed parameters of paper_step, in one vector (governor.pack_parameters fills it): the
+# scalars at these indices, then the mass properties, then the brake torques and the joint-rate
+# limits (N each, from P_JOINTS).
+(P_MODE, P_LINEAR_FULL_SCALE, P_ANGULAR_FULL_SCALE, P_MAX_LINEAR, P_MAX_ANGULAR, P_DAMPING,
+ P_DIRECTION_TOLERANCE, P_STOP_DISTANCE, P_STOP_ANGLE, P_DELAY, P_MARGIN, P_THRESHOLD,
+ P_NOMINAL_LINEAR, P_NOMINAL_ANGULAR, P_SIGN_ZERO, P_UNLIMITED, P_BASE_MASS,
+ P_PAYLOAD_MASS) = range(18)
+P_BASE_COM, P_BASE_INERTIA, P_PAYLOAD_COM, P_PAYLOAD_INERTIA, P_JOINTS = 18, 21, 30, 33, 42
+# the modes of paper_step beside those of mode_candidate
+CLIP = 2
+# what paper_step did: governed the command, found no motion commanded, found the Jacobian not
+# finite, or found no speed allowed along a direction (the governor words why from the estimate)
+GOVERNED, NO_MOTION, NON_FINITE_JACOBIAN, REFUSED = 0, 1, 2, 3
+
+
+@numba.njit(cache=True)
+def _any(x):
+    for v in x:
+        if v != 0.0:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def _paper_allowed(jac, jinv, direction, prm, tip, rot_base_command, rot_tool_command):
+    """
+    Run ``Governor.allowed`` for the paper's estimator.
+
+    :returns: the scale (0 when none is allowed), what binds it, the estimator's scale limit
+        (NaN when the estimate is unusable) and the parts of the estimate
+    """
+    n = jac.shape[1]
+    qdot, residual, brake, wrench, x = paper_estimate(
+        jac, jinv, direction, prm[P_JOINTS:P_JOINTS + n], prm[P_BASE_MASS],
+        prm[P_BASE_COM:P_BASE_COM + 3], prm[P_BASE_INERTIA:P_BASE_INERTIA + 9].reshape(3, 3),
+        prm[P_PAYLOAD_MASS], prm[P_PAYLOAD_COM:P_PAYLOAD_COM + 3],
+        prm[P_PAYLOAD_INERTIA:P_PAYLOAD_INERTIA + 9].reshape(3, 3), rot_base_command,
+        rot_tool_command, tip, prm[P_STOP_DISTANCE], prm[P_STOP_ANGLE], prm[P_SIGN_ZERO],
+        prm[P_JOINTS + n:P_JOINTS + 2 * n])
+    limit = math.nan
+    scale, binding = 0.0, ESTIMATOR
+    if math.isfinite(residual) and math.isfinite(x[8]) and \
+            not residual > prm[P_DIRECTION_TOLERANCE]:
+        limit = paper_scale(x[9], x[10], x[6], x[7], prm[P_STOP_DISTANCE], prm[P_STOP_ANGLE],
+                            prm[P_DELAY], prm[P_MARGIN])
+        if limit >= 0.0 and math.isfinite(limit):
+            scale, binding = cap_scale(limit, x[9], x[10], prm[P_MAX_LINEAR],
+                                       prm[P_MAX_ANGULAR], x[11])
+    return scale, binding, limit, qdot, residual, brake, wrench, x
+
+
+@numba.njit(cache=True)
+def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
+    """
+    Run ``Governor._step`` with the paper's estimator, from pinocchio's frame data, in one call.
+
+    :param j_tool: tool frame's world-aligned Jacobian, columns in joint order
+    :param j_base: base frame's world-aligned Jacobian
+    :param m_base: 4 x 4 world placements of the base, tool and command frames
+    :param cmd: the command ``[v; w]``, finite
+    :param prm: the packed parameters (``P_*``)
+    :returns: ``code`` (GOVERNED, NO_MOTION, NON_FINITE_JACOBIAN or REFUSED); ``out``,
+        ``max_safe``, ``scale`` (output / request), ``limited``, the output's allowed multiple
+        and what binds it, the full-deflection bits, the first estimate's ``v_max`` and
+        ``w_max`` (when GOVERNED); then the estimator's ``scale_limit`` and the ``qdot``,
+        ``residual``, ``brake``, ``wrench`` and scalars (those of :func:`paper_estimate`) of
+        the output's direction (GOVERNED) or of the refused one (REFUSED)
+    """
+    nothing = np.zeros(0)
+    jac, tip, base_cmd, tool_cmd = relative_kinematics(
+        j_tool, j_base, m_tool[:3, 3], m_base[:3, 3], m_base[:3, :3], m_tool[:3, :3],
+        m_cmd[:3, :3])
+    if not math.isfinite(jac.sum()):
+        return (NON_FINITE_JACOBIAN, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0,
+                nothing, 0.0, nothing, nothing, nothing)
+    mode = int(prm[P_MODE])
+    if mode == CLIP:
+        stick, intent = cmd, cmd
+    else:
+        stick, intent = stick_intent(cmd, prm[P_LINEAR_FULL_SCALE], prm[P_ANGULAR_FULL_SCALE],
+                                     prm[P_MAX_LINEAR], prm[P_MAX_ANGULAR])
+    if not _any(intent):
+        return (NO_MOTION, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0, nothing,
+                0.0, nothing, nothing, nothing)
+    jinv = damped_pinv(jac, prm[P_DAMPING])
+    first = _paper_allowed(jac, jinv, intent, prm, tip, base_cmd, tool_cmd)
+    if first[0] <= 0.0:
+        return (REFUSED, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0) + first[2:]
+    full = 0
+    if mode == CLIP:
+        candidate, request, second = cmd, cmd, first
+    else:
+        candidate, request, full = mode_candidate(
+            stick, first[0] * intent, mode, prm[P_THRESHOLD], prm[P_NOMINAL_LINEAR],
+            prm[P_NOMINAL_ANGULAR])
+        if not _any(candidate):
+            return (NO_MOTION, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0, nothing,
+                    0.0, nothing, nothing, nothing)
+        ratio = parallel_ratio(candidate, intent)
+        if ratio > 0.0:
+            # same direction: the allowed multiple only changes with the length
+            second = (first[0] * ratio, first[1], first[2], first[3], first[4], first[5],
+                      first[6], first[7])
+        else:
+            second = _paper_allowed(jac, jinv, candidate, prm, tip, base_cmd, tool_cmd)
+            if second[0] <= 0.0:
+                return (REFUSED, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0) + second[2:]
+    out, max_safe, scale, limited = finish(candidate, request, second[0], prm[P_UNLIMITED])
+    return (GOVERNED, out, max_safe, scale, limited, second[0], second[1], full, first[7][6],
+            first[7][7]) + second[2:]

@@ -13,7 +13,9 @@ from typing import Optional, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .kernels import relative_kinematics
+from .kernels import fill_configuration, relative_kinematics
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class ModelError(ValueError):
@@ -104,6 +106,12 @@ class ArmModel:
         self.tool_id = self.frames['tool_frame']
         self.command_id = self.frames['command_frame']
         self.q_full = pin.neutral(model)
+        # a frame on no joint (the base, often the command frame) never moves: its placement
+        # and its zero Jacobian are computed here once
+        pin.framesForwardKinematics(model, self.data, self.q_full)
+        self._still = {fid: self.data.oMf[fid].homogeneous for fid in self.frames.values()
+                       if model.frames[fid].parentJoint == 0}
+        self._still_jacobian = np.zeros((6, len(names)))
         self.lower = np.array([model.lowerPositionLimit[i] for i in self.idx_q])
         self.upper = np.array([model.upperPositionLimit[i] for i in self.idx_q])
         for k, cont in enumerate(self.continuous):
@@ -126,10 +134,7 @@ class ArmModel:
         if q.shape != (self.n,):
             raise ModelError(f'{q.shape=} but the arm has {self.n} joints')
         full = self.q_full.copy()
-        full[self._plain_q] = q[self._plain_k]
-        if self._spun_k.size:
-            full[self._spun_q] = np.cos(q[self._spun_k])
-            full[self._spun_q + 1] = np.sin(q[self._spun_k])
+        fill_configuration(full, q, self._plain_q, self._plain_k, self._spun_q, self._spun_k)
         return full
 
     def placements(self, q: np.ndarray):
@@ -138,6 +143,33 @@ class ArmModel:
         pin.framesForwardKinematics(model, data, self.configuration(q))
         return (data.oMf[self.base_id].copy(), data.oMf[self.tool_id].copy(),
                 data.oMf[self.command_id].copy())
+
+    def frame_data(self, q: np.ndarray):
+        """
+        Run pinocchio's kinematics at ``q``: what :meth:`state` and the compiled step start from.
+
+        :param q: joint positions in ``joint_names`` order [rad or m]
+        :returns: the world-aligned Jacobians of the tool and base frames (columns in
+            ``joint_names`` order), then the 4 x 4 world placements of the base, tool and
+            command frames
+        """
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self.configuration(q))
+        pin.updateFramePlacements(model, data)
+        still, placed = self._still, data.oMf
+        j_tool = pin.getFrameJacobian(model, data, self.tool_id, _LWA)
+        m_base = still.get(self.base_id)
+        if m_base is None:
+            m_base = placed[self.base_id].homogeneous
+            j_base = pin.getFrameJacobian(model, data, self.base_id, _LWA)
+        else:
+            j_base = self._still_jacobian
+        m_cmd = still.get(self.command_id)
+        if m_cmd is None:
+            m_cmd = placed[self.command_id].homogeneous
+        if self._reorder:
+            j_tool, j_base = j_tool[:, self.nv_order], j_base[:, self.nv_order]
+        return j_tool, j_base, m_base, placed[self.tool_id].homogeneous, m_cmd
 
     def state(self, q: np.ndarray) -> ArmState:
         """
@@ -149,18 +181,10 @@ class ArmModel:
 
         :param q: joint positions in ``joint_names`` order [rad or m]
         """
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, self.configuration(q))
-        pin.updateFramePlacements(model, data)
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        j_tool = pin.getFrameJacobian(model, data, self.tool_id, lwa)
-        j_base = pin.getFrameJacobian(model, data, self.base_id, lwa)
-        if self._reorder:
-            j_tool, j_base = j_tool[:, self.nv_order], j_base[:, self.nv_order]
-        o_base, o_tool = data.oMf[self.base_id], data.oMf[self.tool_id]
+        j_tool, j_base, m_base, m_tool, m_cmd = self.frame_data(q)
         jac, tip, base_cmd, tool_cmd = relative_kinematics(
-            j_tool, j_base, o_tool.translation, o_base.translation, o_base.rotation,
-            o_tool.rotation, data.oMf[self.command_id].rotation)
+            j_tool, j_base, m_tool[:3, 3], m_base[:3, 3], m_base[:3, :3], m_tool[:3, :3],
+            m_cmd[:3, :3])
         return ArmState(jacobian=jac, tip_in_base=tip, rot_base_command=base_cmd,
                         rot_tool_command=tool_cmd, q=np.array(q, dtype=float))
 

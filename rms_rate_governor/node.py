@@ -11,6 +11,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
+import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -58,10 +59,11 @@ def descriptor(spec) -> ParameterDescriptor:
     return desc
 
 
-def _fill(twist, values) -> None:
+def _fill(twist, values: np.ndarray) -> None:
     """Set a Twist from ``[vx, vy, vz, wx, wy, wz]``."""
-    twist.linear.x, twist.linear.y, twist.linear.z = (float(x) for x in values[:3])
-    twist.angular.x, twist.angular.y, twist.angular.z = (float(x) for x in values[3:])
+    vx, vy, vz, wx, wy, wz = values.tolist()
+    twist.linear.x, twist.linear.y, twist.linear.z = vx, vy, vz
+    twist.angular.x, twist.angular.y, twist.angular.z = wx, wy, wz
 
 
 def _check_command_qos(qos: QoSProfile) -> SetParametersResult:

@@ -29,6 +29,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 import pinocchio as pin
 
+from .kernels import delayed_speed
 from .mass import MassProperties
 from .model import ArmModel, ModelError
 
@@ -248,18 +249,3 @@ def safe_scale(chain: FloatingChain, arm: ArmModel, q: np.ndarray, jac: np.ndarr
     inside = [s for s, g in history if g <= 0.0]
     final = max(inside) if inside else min(scale, min(s - g for s, g in history))
     return SafeScale(final, stop, linear, _MAX_RUNS)
-
-
-def delayed_speed(unit_travel: float, limit: float, delay: float, speed_per_scale: float) -> float:
-    """
-    Return the largest scale ``s`` with ``s v t_d + D s^2 <= limit`` (closed form).
-
-    :param unit_travel: ``D``, the braked travel at unit scale [m or rad]
-    :param limit: allowed travel [m or rad]
-    :param delay: brake delay ``t_d`` [s], during which the tool keeps its speed
-    :param speed_per_scale: ``v``, the speed at unit scale [m/s or rad/s]
-    """
-    b = delay * speed_per_scale
-    if unit_travel <= 0.0:
-        return math.inf if b <= 0.0 else limit / b
-    return (-b + math.sqrt(b * b + 4.0 * unit_travel * limit)) / (2.0 * unit_travel)

@@ -1,5 +1,7 @@
 """Governor modes, safety properties and fail-safes, on the bundled SRMS."""
 
+import collections
+import itertools
 import math
 
 from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, srms_governor, \
@@ -7,7 +9,8 @@ from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, srms_gover
 import numpy as np
 import pytest
 
-from rms_rate_governor.governor import ERROR, JointStateMonitor, OK, WARN
+from rms_rate_governor import kernels
+from rms_rate_governor.governor import ERROR, JointStateMonitor, OK, pack_parameters, WARN
 from rms_rate_governor.rate_limit import damped_pinv
 
 
@@ -235,10 +238,70 @@ def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
 
 
 def test_an_estimator_without_a_finite_speed_gives_zero():
-    # Whatever goes wrong inside an estimator, a speed that is not finite is never published.
+    # Whatever goes wrong inside an estimator, a speed that is not finite is never published:
+    # neither by the compiled step (its packed margin made non-finite behind the validation's
+    # back) nor by the Python one.
     gov = srms_governor(mode='proportional')
+    gov._packed, gov._packed_for = pack_parameters(gov.config), gov.config
+    for bad in (math.inf, math.nan):
+        gov._packed[kernels.P_MARGIN] = bad
+        out = gov._compiled_step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        assert out.level == ERROR and not out.twist.any()
+        assert f'paper gave no finite speed ({bad!r})' == out.reason
     for bad in (math.inf, math.nan):
         gov._paper_scale = lambda *args, bad=bad: (bad, '')
-        out = gov.step(CONFIG_2, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+        out = gov._step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
         assert out.level == ERROR and not out.twist.any()
-        assert 'gave no finite speed' in out.reason
+        assert f'paper gave no finite speed ({bad!r})' == out.reason
+
+
+def _same(fast, ref, context):
+    assert (fast.level, fast.reason, fast.binding) == (ref.level, ref.reason, ref.binding), \
+        context
+    for name in ('twist', 'max_safe', 'scale', 'v_max', 'w_max'):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12,
+                                   atol=1e-15, err_msg=f'{name} {context}')
+    if ref.estimate is None:
+        assert fast.estimate is None, context
+        return
+    for name in ('joint_rates', 'residual', 'brake', 'wrench', 'f_max', 't_max',
+                 'inertia_base', 'inertia_payload', 't_end_linear', 't_end_angular', 'v_max',
+                 'w_max', 'scale_limit'):
+        np.testing.assert_allclose(getattr(fast.estimate, name), getattr(ref.estimate, name),
+                                   rtol=1e-12, atol=1e-15, err_msg=f'estimate.{name} {context}')
+
+
+def test_the_compiled_step_equals_the_python_step():
+    # kernels.paper_step is Governor._step compiled for the paper's estimator: the same outputs,
+    # levels and reasons. Random configurations anywhere within the limits, one in four with
+    # the wrist singular (yaw at +-90 deg) and half of those commanded along the lost direction;
+    # sticks from released to past full scale; brake delay, margin, tight joint-rate limits and
+    # tight caps in some runs; every mode.
+    rng = np.random.default_rng(5)
+    reasons = collections.Counter()
+    for mode, overrides in itertools.product(
+            ('proportional', 'full_deflection', 'clip'),
+            ({}, {'brake_delay': 0.2, 'speed_margin': 0.9}, {'joint_rate_limits': [0.002] * 6},
+             {'max_linear_speed': 0.01, 'max_angular_speed': 0.001})):
+        gov = srms_governor(mode=mode, **overrides)
+        full = np.array([gov.config.linear_full_scale] * 3 + [gov.config.angular_full_scale] * 3)
+        for k in range(120):
+            q = rng.uniform(gov.arm.lower, gov.arm.upper)
+            cmd = rng.uniform(-1.3, 1.3, 6) * full * rng.integers(0, 2, 6)
+            if k % 4 == 0:
+                q[4] = math.copysign(math.pi / 2, q[4])
+                if k % 8 == 0:
+                    lost = np.linalg.svd(gov.arm.state(q).jacobian)[0][:, -1]
+                    cmd = 0.5 * lost / np.max(np.abs(lost)) * full
+            ref = gov._step(q, cmd)
+            context = f'{mode} {overrides} run {k}: q={q.tolist()} cmd={cmd.tolist()}'
+            _same(gov._compiled_step(q, cmd), ref, context)
+            _same(gov.step(q, cmd), ref, context)
+            reasons[ref.reason.split(' (')[0]] += 1
+    # every kind of output was compared
+    for kind in ('within limits', 'no motion commanded', 'limited by estimator',
+                 'limited by joint_rate', 'limited by linear_cap', 'limited by angular_cap',
+                 'direction not reachable at this configuration',
+                 'the brakes cannot resist translation along the command',
+                 'the brakes cannot resist rotation about the command'):
+        assert reasons[kind] > 0, (kind, reasons)
