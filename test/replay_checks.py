@@ -63,16 +63,17 @@ def _candidate_joints(data, stamp, received):
     """
     Return the joint states the governor may have used for an output.
 
-    The governor uses the latest joint state it has when it processes a command: at least the
-    last one stamped before the command, and possibly one that arrived while the command
+    The governor uses the latest joint state it has when it processes a command: the last one
+    stamped before the command, or the one before it (the best-effort joint state published just
+    before a reliable command can arrive after it), or one that arrived while the command
     waited; none stamped after the output was received.
     """
     # By stamp: DDS may deliver a repaired sample late, out of order (the governor drops it).
     joints = sorted(data['joints'], key=lambda j: j[3])
     stamps = [j[3] for j in joints]
-    first = bisect.bisect_right(stamps, stamp + 1e-6) - 1
+    before = bisect.bisect_right(stamps, stamp + 1e-6) - 1
     last = bisect.bisect_right(stamps, received + 1e-6) - 1
-    return joints[first:last + 1] if first >= 0 else []
+    return joints[max(0, before - 1):last + 1] if before >= 0 else []
 
 
 def recomputed_safe(data, governor: Governor):
