@@ -121,10 +121,9 @@ def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.n
                     scale_limit=scale_limit)
 
 
-def _full_note(full: int) -> str:
-    """Say which parts are at full deflection (bit 0 linear, bit 1 angular)."""
-    return ', '.join(f'{label} full deflection'
-                     for bit, label in ((1, 'linear'), (2, 'angular')) if full & bit)
+# which parts are at full deflection, indexed by kernels.mode_candidate's bits
+_FULL_NOTES = ('', 'linear full deflection', 'angular full deflection',
+               'linear full deflection, angular full deflection')
 
 
 def _governed(out: np.ndarray, max_safe: np.ndarray, scale: float, limited: bool,
@@ -261,12 +260,12 @@ class Governor:
         :param q_reason: why ``q`` is None
         """
         cmd = np.asarray(command, dtype=float)
-        if cmd.shape != (6,) or not math.isfinite(cmd.sum()):
+        if cmd.shape != (6,) or not kernels.all_finite(cmd):
             return zero(ERROR, 'non-finite command')
         if q is None:
             return zero(ERROR, q_reason or 'no joint state')
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.arm.n,) or not math.isfinite(q.sum()):
+        if q.shape != (self.arm.n,) or not kernels.all_finite(q):
             return zero(ERROR, 'non-finite joint state')
         if self.config.estimator == 'paper':
             return self._compiled_step(q, cmd)
@@ -297,7 +296,7 @@ class Governor:
         if cfg.mode == 'clip':
             note = 'clipped' if allowed < 1 else ''
         else:
-            note = _full_note(full)
+            note = _FULL_NOTES[full]
         return _governed(out, max_safe, scale, limited, BINDINGS[binding], note, v_max, w_max,
                          est)
 
@@ -351,7 +350,7 @@ class Governor:
         candidate, asked, full = kernels.mode_candidate(
             stick, fastest, _MODES[cfg.mode], cfg.full_deflection_threshold,
             cfg.nominal_linear_speed, cfg.nominal_angular_speed)
-        return candidate, asked, _full_note(full)
+        return candidate, asked, _FULL_NOTES[full]
 
     def _finish(self, candidate: np.ndarray, request: np.ndarray, first: Allowed,
                 second: Allowed, note: str) -> Governed:

@@ -411,6 +411,15 @@ GOVERNED, NO_MOTION, NON_FINITE_JACOBIAN, REFUSED = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
+def all_finite(x):
+    """Return whether every element of a vector is finite (no numpy reduction to wake up)."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def _any(x):
     for v in x:
         if v != 0.0:

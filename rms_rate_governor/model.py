@@ -112,6 +112,8 @@ class ArmModel:
         self._still = {fid: self.data.oMf[fid].homogeneous for fid in self.frames.values()
                        if model.frames[fid].parentJoint == 0}
         self._still_jacobian = np.zeros((6, len(names)))
+        self._moving_frames = self.base_id not in self._still or \
+            self.command_id not in self._still
         self.lower = np.array([model.lowerPositionLimit[i] for i in self.idx_q])
         self.upper = np.array([model.upperPositionLimit[i] for i in self.idx_q])
         for k, cont in enumerate(self.continuous):
@@ -154,10 +156,15 @@ class ArmModel:
             command frames
         """
         model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, self.configuration(q))
-        pin.updateFramePlacements(model, data)
         still, placed = self._still, data.oMf
-        j_tool = pin.getFrameJacobian(model, data, self.tool_id, _LWA)
+        if self._moving_frames:
+            pin.computeJointJacobians(model, data, self.configuration(q))
+            pin.updateFramePlacements(model, data)
+            j_tool = pin.getFrameJacobian(model, data, self.tool_id, _LWA)
+        else:
+            # only the tool moves: one pass along its chain (which also places the tool frame)
+            j_tool = pin.computeFrameJacobian(model, data, self.configuration(q), self.tool_id,
+                                              _LWA)
         m_base = still.get(self.base_id)
         if m_base is None:
             m_base = placed[self.base_id].homogeneous
