@@ -407,7 +407,7 @@ class JointStateMonitor:
                 return f'JointState lacks joints {list(self._missing)}'
             return 'JointState names a joint twice'
         q = np.asarray(positions, dtype=float)[index]
-        if not np.all(np.isfinite(q)):
+        if not kernels.all_finite(q):
             bad = [n for n, v in zip(self.joint_names, q) if not math.isfinite(v)]
             return f'JointState has non-finite positions for {bad}'
         if stamp is not None and self.stamp is not None and stamp < self.stamp:

@@ -96,6 +96,9 @@ class ArmModel:
         self._plain_k, self._spun_k = np.array(plain, dtype=int), np.array(spun, dtype=int)
         self._plain_q = np.array([self.idx_q[k] for k in plain], dtype=int)
         self._spun_q = np.array([self.idx_q[k] for k in spun], dtype=int)
+        # every joint governed, none continuous, in pinocchio's order: q is the configuration
+        self._q_is_configuration = not spun and model.nq == len(names) and \
+            np.array_equal(self._plain_q, np.arange(model.nq))
         self.frames = {}
         for label, frame in (('base_frame', base_frame), ('tool_frame', tool_frame),
                              ('command_frame', command_frame)):
@@ -130,11 +133,16 @@ class ArmModel:
         """
         Return pinocchio's configuration vector for joint positions in ``joint_names`` order.
 
+        When the two coincide (every joint governed, none continuous, pinocchio's order), that
+        is ``q`` itself, not a copy.
+
         :param q: joint positions [rad or m]
         """
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ModelError(f'{q.shape=} but the arm has {self.n} joints')
+        if self._q_is_configuration:
+            return q
         full = self.q_full.copy()
         fill_configuration(full, q, self._plain_q, self._plain_k, self._spun_q, self._spun_k)
         return full

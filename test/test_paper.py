@@ -52,7 +52,10 @@ def test_cli_json_interface(repo):
     paper = PAPER_NEW[(2, '32k')]
     for k, axis in enumerate('xyz'):
         assert doc['translation_m_s'][axis] / FT == pytest.approx(paper[k], rel=0.01)
-        assert doc['governed_translation_m_s'][axis] <= doc['translation_m_s'][axis]
+        # never above the estimator's speed, but for rounding (the closed form with the delay
+        # recomputes the speed from the travel: 2 ulp seen)
+        assert doc['governed_translation_m_s'][axis] <= \
+            doc['translation_m_s'][axis] * (1.0 + 1e-12)
     # Configuration 2 roll with 32K: the estimator allows 1.99 deg/s, the coarse wrist rates
     # cap it below that.
     roll, governed = doc['rotation_rad_s']['x'], doc['governed_rotation_rad_s']['x']
