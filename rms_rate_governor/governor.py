@@ -121,6 +121,19 @@ def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.n
                     scale_limit=scale_limit)
 
 
+def _no_resistance(x: np.ndarray, v_norm: float, w_norm: float) -> str:
+    """
+    Say which commanded part the paper's brakes cannot resist ('' when they resist both).
+
+    :param x: the scalars of :func:`kernels.paper_estimate`
+    """
+    if v_norm > 0.0 and not x[6] > 0.0:
+        return f'the brakes cannot resist translation along the command (F_max = {x[0]:.4g} N)'
+    if w_norm > 0.0 and not x[7] > 0.0:
+        return f'the brakes cannot resist rotation about the command (T_max = {x[1]:.4g} N m)'
+    return ''
+
+
 # which parts are at full deflection, indexed by kernels.mode_candidate's bits
 _FULL_NOTES = ('', 'linear full deflection', 'angular full deflection',
                'linear full deflection, angular full deflection')
@@ -220,17 +233,9 @@ class Governor:
         :param x: the scalars of :func:`kernels.paper_estimate`
         """
         cfg = self.config
-        f_max, t_max, v_max, w_max = x[0], x[1], x[6], x[7]
-        scale = kernels.paper_scale(v_norm, w_norm, v_max, w_max, cfg.stop_distance,
+        scale = kernels.paper_scale(v_norm, w_norm, x[6], x[7], cfg.stop_distance,
                                     cfg.stop_angle, cfg.brake_delay, cfg.speed_margin)
-        if math.isnan(scale):
-            if v_norm > 0.0 and not v_max > 0.0:
-                return scale, ('the brakes cannot resist translation along the command '
-                               f'(F_max = {f_max:.4g} N)')
-            if w_norm > 0.0 and not w_max > 0.0:
-                return scale, ('the brakes cannot resist rotation about the command '
-                               f'(T_max = {t_max:.4g} N m)')
-        return scale, ''
+        return scale, _no_resistance(x, v_norm, w_norm) if math.isnan(scale) else ''
 
     def _rigid_stop(self, state: ArmState, direction: np.ndarray, est: Estimate,
                     v_norm: float, w_norm: float):
@@ -290,8 +295,7 @@ class Governor:
             return zero(ERROR, 'non-finite Jacobian')
         if code == kernels.REFUSED:
             return zero(ERROR, self._unusable(residual, x[8]) or
-                        self._paper_scale(x, x[9], x[10])[1] or
-                        self._no_finite_speed(scale_limit))
+                        _no_resistance(x, x[9], x[10]) or self._no_finite_speed(scale_limit))
         est = _estimate(qdot, residual, brake, wrench, x, scale_limit)
         if cfg.mode == 'clip':
             note = 'clipped' if allowed < 1 else ''

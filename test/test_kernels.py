@@ -1,6 +1,10 @@
 """The compiled kernels against the readable numpy formulas they replace on the command path."""
 
-from helpers import CONFIG_2, random_reachable, srms_governor
+import json
+import subprocess
+import sys
+
+from helpers import CONFIG_2, random_reachable, REPO, srms_governor
 import numpy as np
 import pytest
 
@@ -60,3 +64,52 @@ def test_the_relative_kinematics_match_pinocchio_frames():
                                atol=1e-12)
     np.testing.assert_allclose(state.rot_tool_command, o_tool.rotation.T @ o_cmd.rotation,
                                atol=1e-12)
+
+
+_AFTER_WARM = """
+import json, math, sys
+import numpy as np
+sys.path.insert(0, 'test')
+from helpers import srms_governor
+from rms_rate_governor import kernels, stop_kernel
+from rms_rate_governor.governor import JointStateMonitor
+
+
+def loaded():
+    return {f'{m.__name__}.{n}': len(f.overloads) for m in (kernels, stop_kernel)
+            for n, f in vars(m).items() if hasattr(f, 'overloads')}
+
+
+governors = [srms_governor(mode=mode, estimator=sys.argv[1])
+             for mode in ('proportional', 'full_deflection', 'clip')]
+for gov in governors:
+    gov.warm()
+before = loaded()
+rng = np.random.default_rng(3)
+monitor = JointStateMonitor(governors[0].config.joint_names, 1.0)
+kinds = set()
+for k in range(600 if sys.argv[1] == 'paper' else 120):
+    gov = governors[k % len(governors)]
+    q = rng.uniform(gov.arm.lower, gov.arm.upper)
+    if k % 4 == 0:
+        q[4] = math.copysign(math.pi / 2, q[4])
+    monitor.update(list(gov.config.joint_names), q.tolist(), None, 0.0)
+    cmd = rng.uniform(-1.3, 1.3, 6) * rng.integers(0, 2, 6) * [0.1, 0.1, 0.1, 0.02, 0.02, 0.02]
+    kinds.add(gov.step(monitor.q, tuple(cmd.tolist())).reason.split(' (')[0])
+after = loaded()
+print(json.dumps(sorted(kinds)))
+assert after == before, {n: (before.get(n), c) for n, c in after.items() if before.get(n) != c}
+"""
+
+
+@pytest.mark.parametrize('estimator', ['paper', 'rigid_stop'])
+def test_after_warm_no_command_meets_a_kernel_still_on_disk(estimator):
+    # numba loads a kernel from its cache on its first call, tens of ms: a stall of the command
+    # that meets it. In a fresh process, after Governor.warm, commands of every kind (governed,
+    # limited, refused, unreachable, released) load none.
+    out = subprocess.run([sys.executable, '-c', _AFTER_WARM, estimator], cwd=REPO,
+                         capture_output=True, text=True, timeout=600, check=False)
+    assert out.returncode == 0, out.stdout + out.stderr
+    kinds = json.loads(out.stdout.splitlines()[-1])
+    for kind in ('within limits', 'limited by', 'direction not reachable', 'no motion commanded'):
+        assert any(k.startswith(kind) for k in kinds), (kind, kinds)
