@@ -21,7 +21,7 @@ from replay_checks import change_effect, matches, mode_law_violations, pairs, \
     recomputed_safe
 from rms_rate_governor import bag_gen
 from rms_rate_governor.launch_support import replay_arguments
-from rms_rate_governor.report import analyse, load
+from rms_rate_governor.report import analyse, command_pairs, load
 from rosgraph_msgs.msg import Clock
 
 BAGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'bags')
@@ -107,8 +107,12 @@ def session_full(tmp_path_factory):
 def test_session_full_deflection_never_above_the_safe_speed(session_full):
     data, report, _ = session_full
     assert report['above_safe'] == 0
-    # every command answered, plus one zero at the command timeout after the last
-    assert report['commands'] == 1525 and report['outputs'] in (1525, 1526)
+    # every command answered, plus one zero at the command timeout after the last; on failure,
+    # the bag times of the commands without an answer say when it happened
+    answered = {i for i, _ in command_pairs(data)}
+    unanswered = [round(float(t), 3) for i, t in enumerate(data['cmd_in_t']) if i not in answered]
+    assert report['commands'] == 1525 and report['outputs'] in (1525, 1526), \
+        (report['outputs'], unanswered[:20])
     assert report['limits'] == report['outputs']
     assert report['duration_s'] >= 60.0
 
