@@ -473,12 +473,14 @@ def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
         the output's direction (GOVERNED) or of the refused one (REFUSED)
     """
     nothing = np.zeros(0)
+    # what follows the code when there is no output, or no estimate either
+    no_output = (nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0)
+    no_estimate = (0.0, nothing, 0.0, nothing, nothing, nothing)
     jac, tip, base_cmd, tool_cmd = relative_kinematics(
         j_tool, j_base, m_tool[:3, 3], m_base[:3, 3], m_base[:3, :3], m_tool[:3, :3],
         m_cmd[:3, :3])
     if not math.isfinite(jac.sum()):
-        return (NON_FINITE_JACOBIAN, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0,
-                nothing, 0.0, nothing, nothing, nothing)
+        return (NON_FINITE_JACOBIAN,) + no_output + no_estimate
     mode = int(prm[P_MODE])
     if mode == CLIP:
         stick, intent = cmd, cmd
@@ -486,12 +488,11 @@ def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
         stick, intent = stick_intent(cmd, prm[P_LINEAR_FULL_SCALE], prm[P_ANGULAR_FULL_SCALE],
                                      prm[P_MAX_LINEAR], prm[P_MAX_ANGULAR])
     if not _any(intent):
-        return (NO_MOTION, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0, nothing,
-                0.0, nothing, nothing, nothing)
+        return (NO_MOTION,) + no_output + no_estimate
     jinv = damped_pinv(jac, prm[P_DAMPING])
     first = _paper_allowed(jac, jinv, intent, prm, tip, base_cmd, tool_cmd)
     if first[0] <= 0.0:
-        return (REFUSED, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0) + first[2:]
+        return (REFUSED,) + no_output + first[2:]
     full = 0
     if mode == CLIP:
         candidate, request, second = cmd, cmd, first
@@ -500,8 +501,7 @@ def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
             stick, first[0] * intent, mode, prm[P_THRESHOLD], prm[P_NOMINAL_LINEAR],
             prm[P_NOMINAL_ANGULAR])
         if not _any(candidate):
-            return (NO_MOTION, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0, 0.0, nothing,
-                    0.0, nothing, nothing, nothing)
+            return (NO_MOTION,) + no_output + no_estimate
         ratio = parallel_ratio(candidate, intent)
         if ratio > 0.0:
             # same direction: the allowed multiple only changes with the length
@@ -510,7 +510,7 @@ def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
         else:
             second = _paper_allowed(jac, jinv, candidate, prm, tip, base_cmd, tool_cmd)
             if second[0] <= 0.0:
-                return (REFUSED, nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0) + second[2:]
+                return (REFUSED,) + no_output + second[2:]
     out, max_safe, scale, limited = finish(candidate, request, second[0], prm[P_UNLIMITED])
     return (GOVERNED, out, max_safe, scale, limited, second[0], second[1], full, first[7][6],
             first[7][7]) + second[2:]
