@@ -32,6 +32,15 @@ CHANGE_AT = 30.0
 BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 
 
+# The session runs count every answer. In 2 of 4 fresh-clone CI runs on 2026-12-13 (none of
+# the runs on a used checkout) 6 consecutive commands, 2.9 s into the session, went unanswered:
+# as if the governor's process alone stalled for longer than its default queue of 10 commands
+# (200 ms at rate 2). The governor neither collects garbage nor loads a kernel then (both
+# measured), so the cause is still open; the session runs give the command topic 2 s of room.
+# The faults run keeps the default depth, so its 1 kHz burst is still tested at depth 10.
+SESSION_DEPTH = 'qos_overrides./rate_governor/cmd_in.subscription.depth:=100'
+
+
 def governor_argv(*params):
     argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', CONFIG_32K,
             '-p', 'use_sim_time:=true', '-p', 'stamped:=true']
@@ -100,7 +109,7 @@ def change_brakes_at(bag_time):
 def session_full(tmp_path_factory):
     hook = change_brakes_at(CHANGE_AT)
     data, log = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_full'), 2.0,
-                    during=hook)
+                    params=(SESSION_DEPTH,), during=hook)
     return data, analyse(data), hook.changed_at
 
 
@@ -136,7 +145,7 @@ def test_parameter_change_mid_run_takes_effect(session_full):
 @pytest.fixture(scope='module')
 def session_proportional(tmp_path_factory):
     data, _ = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_prop'), 2.0,
-                  params=('mode:=proportional',))
+                  params=('mode:=proportional', SESSION_DEPTH))
     return data, analyse(data)
 
 
