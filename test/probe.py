@@ -110,6 +110,33 @@ class Probe:
                                  self.cmd_pub.topic_name.replace('cmd_in', 'cmd_out')) > 0,
                              timeout)
 
+    def wait_governing(self, timeout=10.0, values=(1e-3, 0, 0, 0, 0, 0)):
+        """
+        Command a small speed every 0.1 s until an answer is non-zero; return whether one was.
+
+        ``wait_connected`` sees the governor's joint-state reader from the probe's writer, and
+        discovery runs each way on its own: the reader can learn of the writer later, and it drops
+        the best-effort joint states it gets before then. A non-zero output is the one sign from
+        the governor's side that a joint state reached it. After it, this waits for the zero the
+        governor publishes when commands stop: that comes after the answers to all of them, so
+        none is left to pass for the answer to a later command.
+        """
+        def governed(since):
+            return next((i for i in range(since, len(self.outputs))
+                         if any(self.outputs[i][1])), None)
+
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            next_try = time.monotonic() + 0.1
+            before = len(self.outputs)
+            self.command(values)
+            if self.wait_for(lambda: governed(before) is not None, 0.1):
+                k = governed(before)
+                return self.wait_for(lambda: any(not any(o[1]) for o in self.outputs[k + 1:]),
+                                     3.0)
+            self.spin_for(next_try - time.monotonic())
+        return False
+
     def command(self, values, **kwargs):
         """Publish one command."""
         self.cmd_pub.publish(make_twist(values, self.stamped, **kwargs))

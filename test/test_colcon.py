@@ -81,7 +81,7 @@ def test_installed_rate_governor_governs(workspace):
     try:
         assert probe.wait_connected(30.0), open(log).read()
         probe.q = list(CONFIG_1)
-        probe.spin_for(0.3)
+        assert probe.wait_governing(), open(log).read()
         out = probe.command_and_wait([0.99, 0, 0, 0, 0, 0])
         expected = srms_governor().step(CONFIG_1, [0.99, 0, 0, 0, 0, 0]).twist
         np.testing.assert_allclose(out, expected, rtol=1e-9)

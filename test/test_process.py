@@ -56,13 +56,16 @@ def test_no_joint_state_gives_zero_and_error(system):
 
 def test_governed_command_matches_the_core(system):
     proc, probe, log = system
-    probe.q = list(CONFIG_1)
-    probe.spin_for(0.3)
     core = srms_governor(mode='proportional')
-    for cmd in ([0.5, 0, 0, 0, 0, 0], [0, 0.2, -0.9, 0, 0, 0], [0.3, 0, 0, 0, 0, 0.4],
-                [0, 0, 0, 1.0, 0, 0]):
-        out = probe.command_and_wait(cmd)
-        np.testing.assert_allclose(out, core.step(CONFIG_1, cmd).twist, rtol=1e-9, atol=1e-15)
+    commands = ([0.5, 0, 0, 0, 0, 0], [0, 0.2, -0.9, 0, 0, 0], [0.3, 0, 0, 0, 0, 0.4],
+                [0, 0, 0, 1.0, 0, 0])
+    # The core's answers first: its first step in this process can outlast command_timeout,
+    # and the governor's timeout zero would then pass for the answer to the next command.
+    expected = [core.step(CONFIG_1, cmd).twist for cmd in commands]
+    probe.q = list(CONFIG_1)
+    assert probe.wait_governing(), open(log).read()
+    for cmd, twist in zip(commands, expected):
+        np.testing.assert_allclose(probe.command_and_wait(cmd), twist, rtol=1e-9, atol=1e-15)
 
 
 def test_non_finite_command_gives_zero(system):
@@ -161,7 +164,7 @@ def test_stamped_twists_and_frame_check():
     try:
         assert probe.wait_connected(30.0), open(log).read()
         probe.q = list(CONFIG_1)
-        probe.spin_for(0.3)
+        assert probe.wait_governing(), open(log).read()
         out = probe.command_and_wait([0.01, 0, 0, 0, 0, 0])
         assert out == pytest.approx((0.01, 0, 0, 0, 0, 0), rel=1e-12)
         assert probe.outputs[-1][2].header.frame_id == 'orbiter_body'
@@ -193,7 +196,7 @@ def test_command_qos_overrides_are_taken_and_checked():
     try:
         assert probe.wait_connected(30.0), open(log).read()
         probe.q = list(CONFIG_1)
-        probe.spin_for(0.3)
+        assert probe.wait_governing(), open(log).read()
         assert probe.command_and_wait([0.01, 0, 0, 0, 0, 0]) == \
             pytest.approx((0.01, 0, 0, 0, 0, 0), rel=1e-12)
     finally:
