@@ -59,7 +59,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--n', type=int, default=10000)
     parser.add_argument('--seed', type=int, default=1)
-    parser.add_argument('--estimators', nargs='+', default=['paper', 'rigid_stop'])
+    parser.add_argument('--estimators', nargs='+', default=['paper', 'braked_stop'])
     args = parser.parse_args(argv)
     result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
                           'cpus': os.cpu_count()}, 'n': args.n}

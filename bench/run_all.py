@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     started = time.monotonic()
     results = {'machine': machine()}
-    for name in ('paper', 'rigid_stop'):
+    for name in ('paper', 'braked_stop'):
         # three repeats (seeds 1 to 3): this VM's speed drifts by a third between minutes;
         # the figures are those of the repeat with the middle median
         repeats = sorted((core.percentile(t, 50), core.percentile(t, 99))
@@ -148,8 +148,8 @@ def table(r: dict) -> str:
         '|---|---|---|---|',
         f'| core step, paper: median / p99 [us] | {f(r["core_paper_median_us"], 1)} / '
         f'{f(r["core_paper_p99_us"], 1)} | | median <= 50 |',
-        f'| core step, rigid_stop: median / p99 [us] | {f(r["core_rigid_stop_median_us"], 1)}'
-        f' / {f(r["core_rigid_stop_p99_us"], 1)} | | median <= 1000 |',
+        f'| core step, braked_stop: median / p99 [us] | {f(r["core_braked_stop_median_us"], 1)}'
+        f' / {f(r["core_braked_stop_p99_us"], 1)} | | median <= 1000 |',
     ]
     g1k10, r1k10 = r['runs']['governor_1khz_depth10'], r['runs']['relay_1khz_depth10']
     for tag, g, rl, target in (('100 Hz', g100, r100, 'p99 <= 2 ms'),

@@ -5,7 +5,9 @@ An independent check of the governor, on MuJoCo. The model comes from the same U
 own URDF importer) and parameter files as the governor: the base body free-floating with its
 mass properties, the arm's links with the URDF's, the payload attached at the tool frame with
 its mass properties, zero gravity, no contacts. Each joint's brake is dry friction
-(``frictionloss`` = brake torque) made Coulomb-hard by MuJoCo's no-slip solver.
+(``frictionloss`` = brake torque) made Coulomb-hard: MuJoCo's hardest constraint impedance and
+its Newton solver run to convergence (its default tolerance is relative to the base's huge
+inertia and left some stops creeping for ever).
 
 The initial state is the paper's frame F: the tool's twist relative to the base equals the
 command and the total momentum is zero (the base velocity is solved from the mass matrix). The
@@ -33,7 +35,19 @@ class SimOptions:
     Solver and stress settings.
 
     :param timestep: [s]; halving it changes the travel by less than 0.5 % (tested)
-    :param noslip_iterations: no-slip passes that make the dry friction Coulomb-hard
+    :param friction_impedance: MuJoCo's constraint impedance of the brakes' dry friction
+        (``solimp_friction`` d0 = d1); the largest, 0.9999, leaves 1e-4 of the soft
+        friction's regularization, which with ``solver_tolerance`` 0 makes the friction
+        Coulomb-hard without the no-slip pass. None: MuJoCo's soft default (0.9 to 0.95).
+    :param solver_tolerance: MuJoCo's ``opt.tolerance``. 0: Newton iterates until it no
+        longer improves, so it solves the friction exactly. MuJoCo's default 1e-8 is relative
+        to the model's mean inertia (2e7 kg m^2 here, the base's): it ends the solve with the
+        joints still creeping at 1e-6 to 2e-4 rad/s, and 15 of 200 random stops never came to
+        rest that way.
+    :param noslip_iterations: passes of MuJoCo's no-slip solver (Gauss-Seidel) after the main
+        solve; 0: none, as the hard friction needs none
+    :param noslip_tolerance: MuJoCo's ``opt.noslip_tolerance`` (relative, like
+        ``solver_tolerance``)
     :param stop_rate: the run ends when every joint rate is below this [rad/s] ...
     :param stop_hold: ... for this long [s]. Rigid runs are checked every 10 steps (the
         largest travel is reached at rest, where sampling loses nothing); runs with compliance
@@ -52,7 +66,10 @@ class SimOptions:
     """
 
     timestep: float = 1e-3
-    noslip_iterations: int = 10
+    friction_impedance: Optional[float] = 0.9999
+    solver_tolerance: float = 0.0
+    noslip_iterations: int = 0
+    noslip_tolerance: float = 1e-6
     stop_rate: float = 1e-6
     stop_hold: float = 0.05
     max_time: float = 120.0
@@ -133,6 +150,8 @@ class BrakeSim:
         self.timestep = timestep
         spec.option.timestep = timestep
         spec.option.noslip_iterations = options.noslip_iterations
+        spec.option.noslip_tolerance = options.noslip_tolerance
+        spec.option.tolerance = options.solver_tolerance
         base = spec.body(config.base_frame)
         if base is None or base.parent.name != 'world':
             raise ValueError(f'base_frame {config.base_frame!r} must be the URDF root link')
@@ -150,6 +169,9 @@ class BrakeSim:
                 raise ValueError(f'joint {name!r} is not in the URDF')
             joint.limited = 0
             joint.frictionloss = float(torque)
+            if options.friction_impedance is not None:
+                hard = options.friction_impedance
+                joint.solimp_friction = [hard, hard] + list(joint.solimp_friction[2:])
             if options.compliance is not None:
                 # the brake side (rotor inertia, friction) in series with a spring to the link
                 joint.armature = options.armature

@@ -15,7 +15,7 @@ import numpy as np
 
 from .governor import build_governor, Governor
 from .model import ModelError
-from .params import build_config, FT, load_yaml_parameters, ParameterError
+from .params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError
 from .rate_limit import damped_pinv
 from .resources import data_path
 
@@ -57,7 +57,8 @@ def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:
     q = np.asarray(q, dtype=float)
     state = governor.arm.state(q)
     jinv = damped_pinv(state.jacobian, governor.config.singularity_damping)
-    out: Dict[str, object] = {'joints_rad': q.tolist(), 'translation_m_s': {},
+    out: Dict[str, object] = {'estimator': governor.config.estimator,
+                              'joints_rad': q.tolist(), 'translation_m_s': {},
                               'rotation_rad_s': {}, 'governed_translation_m_s': {},
                               'governed_rotation_rad_s': {}, 'binding': {}}
     for k in range(6):
@@ -76,15 +77,23 @@ def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:
     return out
 
 
-def load_governor(config_path: Optional[str]) -> Governor:
-    """Return a governor for a parameter file (default: the bundled 32K SRMS file)."""
+def load_governor(config_path: Optional[str], estimator: Optional[str] = None) -> Governor:
+    """
+    Return a governor for a parameter file (default: the bundled 32K SRMS file).
+
+    :param estimator: the estimator to use instead of the file's
+    """
     path = config_path or data_path('config', 'srms_32k.yaml')
-    return build_governor(build_config(load_yaml_parameters(path)))
+    values = load_yaml_parameters(path)
+    if estimator:
+        values['estimator'] = estimator
+    return build_governor(build_config(values))
 
 
 def format_table(table: Dict[str, object]) -> str:
     """Return the human-readable table."""
-    lines = ['joints [deg]: ' + ', '.join(f'{math.degrees(x):.3f}' for x in table['joints_rad']),
+    lines = [f'estimator: {table["estimator"]}',
+             'joints [deg]: ' + ', '.join(f'{math.degrees(x):.3f}' for x in table['joints_rad']),
              f'{"axis":<10}{"V_max m/s":>12}{"ft/s":>9}{"governed m/s":>15}{"ft/s":>9}  bound']
     for key in AXES:
         v = table['translation_m_s'][key]
@@ -101,11 +110,11 @@ def format_table(table: Dict[str, object]) -> str:
     return '\n'.join(lines)
 
 
-def paper_rows() -> List[Dict[str, object]]:
+def paper_rows(estimator: Optional[str] = None) -> List[Dict[str, object]]:
     """Return the reproduction of the paper's 36 new rate limits with the bundled model."""
     rows = []
     for payload in PAYLOADS:
-        governor = load_governor(data_path('config', f'srms_{payload}.yaml'))
+        governor = load_governor(data_path('config', f'srms_{payload}.yaml'), estimator)
         for config, degrees in PAPER_CONFIGS.items():
             table = axis_table(governor, np.radians(degrees))
             ours = [table['translation_m_s'][a] / FT for a in AXES] + \
@@ -114,7 +123,7 @@ def paper_rows() -> List[Dict[str, object]]:
                        [math.degrees(table['governed_rotation_rad_s'][a]) for a in AXES]
             rows.append({'payload': payload, 'config': config,
                          'paper': list(PAPER_NEW[(config, payload)]), 'ours': ours,
-                         'governed': governed})
+                         'governed': governed, 'estimator': governor.config.estimator})
     return rows
 
 
@@ -145,17 +154,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--paper', action='store_true',
                         help="compare with the paper's 36 new rate limits (bundled configs)")
+    parser.add_argument('--estimator', choices=ESTIMATORS,
+                        help="the estimator (default: the parameter file's)")
     args = parser.parse_args(argv)
     try:
         if args.paper:
-            rows = paper_rows()
+            rows = paper_rows(args.estimator)
             print(json.dumps(rows, indent=1) if args.json else
                   'ours / paper (difference); rotation columns: see the README\n' +
                   format_paper(rows))
             return 0
         if not args.joints:
             parser.error('--joints is required (or --paper)')
-        governor = load_governor(args.config)
+        governor = load_governor(args.config, args.estimator)
         q = np.radians(args.joints) if args.degrees else np.asarray(args.joints)
         if len(q) != governor.arm.n:
             parser.error(f'--joints has {len(q)} values but the arm has {governor.arm.n} '

@@ -15,10 +15,10 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from . import kernels
+from .braked_stop import BrakedStop, FloatingChain
 from .model import ArmModel, ArmState
 from .params import GovernorConfig
 from .rate_limit import Estimate, SIGN_ZERO_RELATIVE
-from .rigid_stop import FloatingChain, safe_scale
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -161,8 +161,7 @@ class Governor:
     def __init__(self, arm: ArmModel, config: GovernorConfig):
         self.arm = arm
         self.config = config
-        self._chain = None
-        self._chain_key = None
+        self._stopper = None
         self._packed = None
         self._packed_for = None
 
@@ -199,8 +198,8 @@ class Governor:
         v_norm, w_norm, rate_bound = x[9], x[10], x[11]
         why = self._unusable(residual, x[8])
         if not why:
-            if cfg.estimator == 'rigid_stop':
-                est, why = self._rigid_stop(state, direction, est, v_norm, w_norm)
+            if cfg.estimator == 'braked_stop':
+                est, why = self._braked_stop(state, est, v_norm, w_norm)
             else:
                 est.scale_limit, why = self._paper_scale(x, v_norm, w_norm)
         why = why or self._no_finite_speed(est.scale_limit)
@@ -237,20 +236,16 @@ class Governor:
                                     cfg.stop_angle, cfg.brake_delay, cfg.speed_margin)
         return scale, _no_resistance(x, v_norm, w_norm) if math.isnan(scale) else ''
 
-    def _rigid_stop(self, state: ArmState, direction: np.ndarray, est: Estimate,
-                    v_norm: float, w_norm: float):
-        """Return the ``rigid_stop`` estimate with its allowed scale, or why not."""
+    def _braked_stop(self, state: ArmState, est: Estimate, v_norm: float, w_norm: float):
+        """Return the ``braked_stop`` estimate with its allowed scale, or why not."""
         cfg = self.config
-        if self._chain is None or self._chain_key != (id(cfg.base), id(cfg.payload)):
-            self._chain = FloatingChain(urdf_text(cfg), self.arm, cfg.base, cfg.payload)
-            self._chain_key = (id(cfg.base), id(cfg.payload))
-        found = safe_scale(self._chain, self.arm, state.q, state.jacobian, cfg.brake_torques,
-                           est.joint_rates, v_norm, w_norm, cfg.stop_distance, cfg.stop_angle,
-                           cfg.brake_delay)
+        if self._stopper is None:
+            self._stopper = BrakedStop(FloatingChain(urdf_text(cfg), self.arm))
+        found = self._stopper.safe_scale(cfg, state.q, est.joint_rates, v_norm, w_norm)
         if found.reason:
-            return replace(est, stop=found.stop), found.reason
+            return replace(est, stop=found.stop, bound_by=found.binding), found.reason
         scale = found.scale * cfg.speed_margin
-        return replace(est, scale_limit=scale, stop=found.stop,
+        return replace(est, scale_limit=scale, stop=found.stop, bound_by=found.binding,
                        v_max=scale * v_norm if v_norm > 0.0 else math.nan,
                        w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''
 
@@ -305,7 +300,7 @@ class Governor:
                          est)
 
     def _step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
-        """Govern one validated command: the readable path, and the only one of rigid_stop."""
+        """Govern one validated command: the readable path, and the only one of braked_stop."""
         cfg = self.config
         if cfg.mode == 'clip':
             intent = cmd

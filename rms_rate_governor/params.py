@@ -16,7 +16,7 @@ import numpy as np
 from .mass import MassProperties, MassPropertiesError
 
 MODES = ('proportional', 'full_deflection', 'clip')
-ESTIMATORS = ('paper', 'rigid_stop')
+ESTIMATORS = ('paper', 'braked_stop')
 
 SRMS_JOINTS = ('shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
                'wrist_roll')
@@ -110,13 +110,30 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               'robot_state_publisher.', read_only=True),
     ParamSpec('mode', 'string', 'full_deflection', '', 'How the limit is applied to the '
               'command.', choices=MODES),
-    ParamSpec('estimator', 'string', 'paper', '', 'How the safe speed is estimated: the '
-              "paper's two-body ramp, or rigid_stop, the braked stop of the whole chain.",
-              choices=ESTIMATORS),
+    ParamSpec('estimator', 'string', 'paper', '', 'How the safe speed is estimated: paper, the '
+              "paper's two-body ramp, or braked_stop, the integrated braked stop of the whole "
+              'free-floating chain (brake delay, joint compliance and the declared tolerances '
+              'included).', choices=ESTIMATORS),
     ParamSpec('brake_delay', 'double', 0.0, 's', 'Time from the stop decision to brake '
-              'engagement, during which the tool keeps its speed.', lower=0.0, upper=10.0),
+              'engagement, during which the chain coasts with zero joint torque.', lower=0.0,
+              upper=10.0),
     ParamSpec('speed_margin', 'double', 1.0, '', 'Factor on the estimated safe speed (1: '
               'none); travel scales with its square.', lower=1e-3, upper=1.0),
+    ParamSpec('joint_stiffness', 'double_array', [0.0], 'N m/rad', 'Torsional stiffness '
+              'between each brake and its link, one value for every joint or one per joint '
+              '(joint_names order); 0: rigid. braked_stop only.', lower=0.0, upper=1e12),
+    ParamSpec('brake_torque_tolerance', 'double_array', [0.0], '', 'Relative tolerance of the '
+              'brake slip torques, one value for every joint or one per joint: the speed is '
+              'safe for every torque in [1 - tol, 1 + tol] times brake_torques. braked_stop '
+              'only.', lower=0.0, upper=0.9),
+    ParamSpec('payload_mass_tolerance', 'double', 0.0, '', 'Relative tolerance of '
+              'payload_mass (the inertia scales with it). braked_stop only.', lower=0.0,
+              upper=0.9),
+    ParamSpec('payload_com_tolerance', 'double', 0.0, 'm', 'Tolerance of each coordinate of '
+              'payload_com (a box around it, tool_frame). braked_stop only.', lower=0.0,
+              upper=100.0),
+    ParamSpec('base_mass_tolerance', 'double', 0.0, '', 'Relative tolerance of base_mass (the '
+              'inertia scales with it). braked_stop only.', lower=0.0, upper=0.9),
     ParamSpec('brake_torques', 'double_array', list(SRMS_BRAKES), 'N m', 'Brake slip torque '
               'of each joint, joint_names order; >= 0, not all zero.', lower=0.0, upper=1e7),
     ParamSpec('stop_distance', 'double', 2.0 * FT, 'm', 'Allowed tip travel after the brakes '
@@ -186,7 +203,9 @@ class GovernorConfig:
     One validated, immutable parameter snapshot. Arrays are in ``joint_names`` order.
 
     Fields are the parameters of :data:`PARAMETERS` (numpy arrays for double arrays), plus the
-    derived ``base`` and ``payload`` :class:`~rms_rate_governor.mass.MassProperties`.
+    derived ``base`` and ``payload`` :class:`~rms_rate_governor.mass.MassProperties` and the
+    per-joint ``stiffness`` and ``brake_tolerance`` (``joint_stiffness`` and
+    ``brake_torque_tolerance`` with one value given for every joint spread to all).
     """
 
     urdf_file: str
@@ -201,6 +220,11 @@ class GovernorConfig:
     estimator: str
     brake_delay: float
     speed_margin: float
+    joint_stiffness: np.ndarray
+    brake_torque_tolerance: np.ndarray
+    payload_mass_tolerance: float
+    payload_com_tolerance: float
+    base_mass_tolerance: float
     brake_torques: np.ndarray
     stop_distance: float
     stop_angle: float
@@ -225,6 +249,8 @@ class GovernorConfig:
     diagnostic_period: float
     base: MassProperties
     payload: MassProperties
+    stiffness: np.ndarray
+    brake_tolerance: np.ndarray
 
     def as_dict(self) -> Dict[str, Any]:
         """Return the parameter values as plain Python (lists for arrays)."""
@@ -308,6 +334,15 @@ def build_config(values: Mapping[str, Any]) -> GovernorConfig:
         if checked[name].shape != (n,):
             raise ParameterError(f'{name} has {checked[name].size} values but joint_names has '
                                  f'{n} joints')
+    for name, derived in (('joint_stiffness', 'stiffness'),
+                          ('brake_torque_tolerance', 'brake_tolerance')):
+        given = checked[name]
+        if given.size not in (1, n):
+            raise ParameterError(f'{name} has {given.size} values: give one for every joint or '
+                                 f'one per joint ({n})')
+        spread = np.full(n, given[0]) if given.size == 1 else given.copy()
+        spread.setflags(write=False)
+        checked[derived] = spread
     if not np.any(checked['brake_torques'] > 0.0):
         raise ParameterError('brake_torques are all zero: no joint can stop the payload')
     for body in ('base', 'payload'):

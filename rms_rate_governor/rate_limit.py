@@ -49,8 +49,10 @@ class Estimate:
     :param w_max: maximum safe rotational speed about ``w_hat`` [rad/s]
     :param scale_limit: the largest multiple of the twist the estimator allows, both limits,
         brake delay and speed margin included (filled in by the governor)
-    :param stop: the ``rigid_stop`` nonlinear stop at the allowed scale (before the speed
-        margin), when that estimator ran
+    :param stop: the ``braked_stop`` integrated stop that vouches for the allowed scale (before
+        the speed margin), when that estimator ran
+    :param bound_by: the ``braked_stop`` parameter set of the declared tolerance box whose stop
+        bound the speed ('nominal' with no tolerance declared)
     """
 
     joint_rates: np.ndarray
@@ -67,6 +69,7 @@ class Estimate:
     w_max: float
     scale_limit: float = math.nan
     stop: object = None
+    bound_by: str = ''
 
 
 def damped_pinv(jac: np.ndarray, damping: float) -> np.ndarray:

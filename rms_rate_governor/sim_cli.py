@@ -8,7 +8,11 @@
 For each run: the estimator's safe speed along the direction ("allowed"; "governed" is the
 governor's limit after its joint-rate and absolute caps), the travel when braking from it, and
 the true maximum safe speed (the speed at which the travel reaches the limit, by bisection);
-efficiency = allowed / true maximum.
+efficiency = allowed / true maximum. A run counts as within its limits only when it came to rest.
+
+With ``--brake-tolerance`` and ``--payload-mass-tolerance`` each run draws its own true brake
+torques and payload mass for the simulator (seeded by ``--seed`` and the run's index), while the
+estimator gets the nominal values and the tolerances.
 """
 
 import argparse
@@ -40,14 +44,81 @@ def _payload_config(name: str) -> Dict[str, object]:
     return load_yaml_parameters(data_path('config', f'srms_{name}.yaml'))
 
 
-def _build(values: Dict[str, object], options: SimOptions):
-    key = json.dumps(values, sort_keys=True, default=str) + repr(options)
+def _cached(key: str, make):
     if key not in _CACHE:
-        if len(_CACHE) > 8:
+        if len(_CACHE) > 16:
             _CACHE.clear()
-        cfg = build_config(values)
-        _CACHE[key] = (build_governor(cfg), BrakeSim(cfg, urdf_text(cfg), options))
+        _CACHE[key] = make()
     return _CACHE[key]
+
+
+def _governor(values: Dict[str, object]):
+    key = 'governor ' + json.dumps(values, sort_keys=True, default=str)
+    return _cached(key, lambda: build_governor(build_config(values)))
+
+
+def _sim(values: Dict[str, object], options: SimOptions) -> BrakeSim:
+    key = 'sim ' + json.dumps(values, sort_keys=True, default=str) + repr(options)
+
+    def make():
+        cfg = build_config(values)
+        return BrakeSim(cfg, urdf_text(cfg), options)
+    return _cached(key, make)
+
+
+def is_within(ratio: float, stopped: bool) -> bool:
+    """
+    Return whether a run counts as within its limits: at rest at the end, travel <= limit.
+
+    :param ratio: travel / limit (the larger of the two)
+    :param stopped: the run came to rest before the simulator's ``max_time``
+    """
+    return bool(stopped) and ratio <= 1.0
+
+
+def draw_true_parameters(values: Dict[str, object], seed: int, index: int,
+                         brake_tolerance: float,
+                         payload_mass_tolerance: float) -> Dict[str, object]:
+    """
+    Draw one run's true brake torques and payload mass around the nominal ``values``.
+
+    The draw depends only on ``seed`` and ``index`` (its own random stream), never on the
+    order in which the runs are made. Each brake torque is uniform in ``[1 - brake_tolerance,
+    1 + brake_tolerance]`` times its nominal value, the payload mass uniform in ``[1 -
+    payload_mass_tolerance, 1 + payload_mass_tolerance]`` times nominal, its inertia scaled by
+    the same factor and its centre of mass unchanged. Zero tolerances give the nominal values.
+
+    :param values: the nominal parameters
+    :param seed: the campaign's seed
+    :param index: the run's index in the campaign
+    :param brake_tolerance: relative half-width of the brake torques' box
+    :param payload_mass_tolerance: relative half-width of the payload mass's interval
+    :returns: ``values`` with the drawn ``brake_torques``, ``payload_mass`` and
+        ``payload_inertia`` [N m, kg, kg m^2]
+    """
+    cfg = build_config(values)
+    rng = np.random.default_rng([seed, index])
+    brakes = cfg.brake_torques * rng.uniform(1.0 - brake_tolerance, 1.0 + brake_tolerance,
+                                             size=cfg.brake_torques.size)
+    factor = float(rng.uniform(1.0 - payload_mass_tolerance, 1.0 + payload_mass_tolerance))
+    drawn = dict(values)
+    drawn.update({'brake_torques': [float(x) for x in brakes],
+                  'payload_mass': float(cfg.payload_mass * factor),
+                  'payload_inertia': [float(x) * factor for x in cfg.payload_inertia]})
+    return drawn
+
+
+def with_true_parameters(cases: Sequence[Dict[str, object]], seed: int,
+                         brake_tolerance: float = 0.0,
+                         payload_mass_tolerance: float = 0.0) -> List[Dict[str, object]]:
+    """
+    Return the cases with each one's drawn true parameters as its simulator's ``sim_values``.
+
+    :param seed: the campaign's seed; case ``k`` draws from ``(seed, k)``
+    """
+    return [dict(case, sim_values=draw_true_parameters(
+        case['values'], seed, index, brake_tolerance, payload_mass_tolerance))
+        for index, case in enumerate(cases)]
 
 
 def run_case(case: Dict[str, object]) -> Dict[str, object]:
@@ -56,10 +127,12 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
 
     :param case: ``values`` (parameters), ``q`` [rad], ``direction`` (6), ``axis``,
         ``kind``, ``config``, ``old`` (SI or None), ``options`` (SimOptions fields),
-        ``true_max`` (bool); the estimator's own settings are in ``values``
+        ``true_max`` (bool); the estimator's own settings are in ``values``. The optional
+        ``sim_values`` are the simulator's true parameters (default: ``values``).
     """
     options = SimOptions(**case['options'])
-    governor, sim = _build(case['values'], options)
+    governor = _governor(case['values'])
+    sim = _sim(case.get('sim_values', case['values']), options)
     cfg = governor.config
     q = np.asarray(case['q'], dtype=float)
     direction = np.asarray(case['direction'], dtype=float)
@@ -81,16 +154,23 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
         ratio, result = sim.ratio(q, speed * direction, cfg.stop_distance, cfg.stop_angle,
                                   measure)
         travel = result.angle if turning else result.travel
-        angle, stopped = result.angle, result.stopped
+        angle, stopped, stop_time = result.angle, result.stopped, result.stop_time
     else:
-        ratio, travel, angle, stopped = 0.0, 0.0, 0.0, True
+        ratio, travel, angle, stopped, stop_time = 0.0, 0.0, 0.0, True, 0.0
+    # without an estimate, start from 0.05 m/s or 0.01 rad/s of the tool
+    v, w = np.linalg.norm(direction[:3]), np.linalg.norm(direction[3:])
+    fallback = min(0.05 / v if v else math.inf, 0.01 / w if w else math.inf)
     true_max = runs = None
     if case.get('true_max', True):
-        # without an estimate, start from 0.05 m/s or 0.01 rad/s of the tool
-        v, w = np.linalg.norm(direction[:3]), np.linalg.norm(direction[3:])
-        fallback = min(0.05 / v if v else math.inf, 0.01 / w if w else math.inf)
         true_max, runs = sim.true_max(q, direction, cfg.stop_distance, cfg.stop_angle, measure,
                                       guess=speed if speed > 0.0 else fallback)
+    # does the simulator stop the chain? (with the bisection: a true maximum above 0)
+    if speed > 0.0:
+        stop_found = stopped
+    elif true_max is not None:
+        stop_found = true_max > 0.0
+    else:
+        stop_found = sim.run(q, fallback * direction).stopped
     return {
         'payload_kg': float(cfg.payload_mass), 'config': case['config'], 'axis': axis,
         'kind': kind,
@@ -99,7 +179,11 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
         'allowed': float(speed), 'governed': float(allowed.scale),
         'binding': allowed.binding, 'reason': allowed.reason,
         'old': case.get('old'), 'travel': float(travel), 'angle': float(angle),
-        'ratio': float(ratio), 'stopped': bool(stopped),
+        'ratio': float(ratio), 'stopped': bool(stopped), 'stop_time': float(stop_time),
+        'within': is_within(ratio, stopped),
+        'stop_found': bool(stop_found),
+        'true_brake_torques': sim.config.brake_torques.tolist(),
+        'true_payload_mass': float(sim.config.payload_mass),
         'true_max': None if true_max is None else float(true_max),
         'efficiency': None if not true_max else float(speed / true_max),
         'sim_runs': runs, 'seconds': time.perf_counter() - started,
@@ -184,17 +268,27 @@ def _geomean(values: Sequence[float]) -> Optional[float]:
 
 
 def summarize(runs: Sequence[Dict[str, object]]) -> Dict[str, object]:
-    """Return the summary of a set of runs."""
+    """
+    Return the summary of a set of runs.
+
+    A run that is not at rest at the end (``stopped`` false) never counts as within the limits.
+    ``zero_allowed_stopping`` counts the runs allowed no speed although the simulator stops
+    them (``stop_found``).
+    """
     moving = [r for r in runs if r['allowed'] > 0.0]
     eff = [r['efficiency'] for r in moving if r['efficiency'] is not None]
     speedups = [r['allowed'] / r['old'] for r in runs if r['old']]
+    within = sum(is_within(r['ratio'], r['stopped']) for r in runs)
+    within_precision = sum(is_within(r['ratio'] / (1.0 + SIM_PRECISION), r['stopped'])
+                           for r in runs)
     return {
         'n': len(runs),
-        'within_limits': sum(r['ratio'] <= 1.0 for r in runs) / len(runs) if runs else None,
-        'within_limits_with_precision': sum(r['ratio'] <= 1.0 + SIM_PRECISION for r in runs) /
-        len(runs) if runs else None,
+        'within_limits': within / len(runs) if runs else None,
+        'within_limits_with_precision': within_precision / len(runs) if runs else None,
         'simulator_precision': SIM_PRECISION,
         'zero_allowed': len(runs) - len(moving),
+        'zero_allowed_stopping': sum(bool(r.get('stop_found')) for r in runs
+                                     if r['allowed'] <= 0.0),
         'worst_ratio': max((r['ratio'] for r in runs), default=None),
         'median_efficiency': float(np.median(eff)) if eff else None,
         'geomean_efficiency': _geomean(eff),
@@ -223,14 +317,15 @@ def format_paper_table(runs: Sequence[Dict[str, object]]) -> str:
         limit = r['limit'] * scale
         paper_new = PAPER_NEW[key][k] if key in PAPER_NEW else math.nan
         paper_travel = PAPER_TRAVEL[key][k] if key in PAPER_TRAVEL else math.nan
-        star = ' *' if r['ratio'] > 1.0 else ''
+        star = (' *' if r['ratio'] > 1.0 else '') + ('' if r['stopped'] else ' (not at rest)')
         true_max = '' if r['true_max'] is None else f'{r["true_max"] * scale:.3f}'
         eff = '' if r['efficiency'] is None else f'{r["efficiency"]:.3f}'
         lines.append(f'| {payload} | {r["config"]} | {r["axis"]} | {r["old"] * scale:.3f} | '
                      f'{r["allowed"] * scale:.3f} / {paper_new:.3f} | '
                      f'{r["travel"] * scale:.3f}{star} / {paper_travel:.3f} ({limit:.0f} {unit}) '
                      f'| {true_max} | {eff} |')
-    return '\n'.join(lines) + '\n(speeds in ft/s and deg/s; * over the limit)'
+    return '\n'.join(lines) + ('\n(speeds in ft/s and deg/s; * over the limit; "not at rest": '
+                               'still moving at max_time, over whatever its travel)')
 
 
 def format_summary(summary: Dict[str, object]) -> str:
@@ -247,7 +342,8 @@ def format_summary(summary: Dict[str, object]) -> str:
             f', geometric mean {num(summary["geomean_efficiency"])}, min '
             f'{num(summary["min_efficiency"])}; speed-up over old '
             f'{num(summary["geomean_speedup_over_old"])}; zero allowed '
-            f'{summary["zero_allowed"]}; not stopped {summary["not_stopped"]}')
+            f'{summary["zero_allowed"]} ({summary["zero_allowed_stopping"]} of them stopped by '
+            f'the simulator); not stopped {summary["not_stopped"]} (never counted as within)')
 
 
 def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str) -> None:
@@ -278,10 +374,10 @@ def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str) -> None:
     plt.close(fig)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``rms_brake_sim``."""
-    parser = argparse.ArgumentParser(prog='rms_brake_sim', description=__doc__.split('\n')[1])
-    sub = parser.add_subparsers(dest='command', required=True)
+def parser() -> argparse.ArgumentParser:
+    """Return the command line parser of ``rms_brake_sim``."""
+    top = argparse.ArgumentParser(prog='rms_brake_sim', description=__doc__.split('\n')[1])
+    sub = top.add_subparsers(dest='command', required=True)
     for name in ('paper-matrix', 'random'):
         p = sub.add_parser(name)
         p.add_argument('--estimator', default='paper', choices=ESTIMATORS,
@@ -298,23 +394,56 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         p.add_argument('--speed-margin', type=float, default=1.0,
                        help="the estimator's speed_margin")
         p.add_argument('--compliance', type=float, default=None,
-                       help='joint stiffness between brake and link [N m/rad]')
+                       help='joint stiffness between brake and link, in the simulator and as '
+                       "the estimator's joint_stiffness [N m/rad]")
+        p.add_argument('--brake-tolerance', type=float, default=0.0,
+                       help='each run draws its true brake torques uniform in [1 - R, 1 + R] '
+                       'times nominal; the estimator gets brake_torque_tolerance R')
+        p.add_argument('--payload-mass-tolerance', type=float, default=0.0,
+                       help='each run draws its true payload mass (and inertia) uniform in '
+                       '[1 - R, 1 + R] times nominal; the estimator gets payload_mass_tolerance R')
         p.add_argument('--timestep', type=float, default=SimOptions.timestep)
         if name == 'random':
             p.add_argument('--n', type=int, default=20)
-            p.add_argument('--seed', type=int, default=1)
-    args = parser.parse_args(argv)
+        p.add_argument('--seed', type=int, default=1,
+                       help='the random cases and the true brake torques and payload mass '
+                       'of each run')
+    return top
+
+
+def campaign_cases(args: argparse.Namespace):
+    """
+    Return the cases of a parsed command line, and the estimator's parameter overrides.
+
+    The estimator gets the nominal parameters with the declared tolerances and stiffness; each
+    case's simulator its drawn true parameters (``sim_values``).
+
+    :returns: (cases, overrides)
+    """
     options = SimOptions(timestep=args.timestep, brake_delay=args.brake_delay,
                          compliance=args.compliance)
     overrides = {'estimator': args.estimator, 'speed_margin': args.speed_margin,
                  'brake_delay': args.brake_delay if args.estimator_delay is None
-                 else args.estimator_delay}
+                 else args.estimator_delay,
+                 'brake_torque_tolerance': [args.brake_tolerance],
+                 'payload_mass_tolerance': args.payload_mass_tolerance}
+    if args.compliance is not None:
+        overrides['joint_stiffness'] = [args.compliance]
+    if args.command == 'paper-matrix':
+        cases = paper_cases(options, not args.no_true_max, overrides)
+    else:
+        cases = random_cases(args.n, args.seed, options, not args.no_true_max, overrides)
+    cases = with_true_parameters(cases, args.seed, args.brake_tolerance,
+                                 args.payload_mass_tolerance)
+    return cases, overrides
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``rms_brake_sim``."""
+    args = parser().parse_args(argv)
     started = time.perf_counter()
     try:
-        if args.command == 'paper-matrix':
-            cases = paper_cases(options, not args.no_true_max, overrides)
-        else:
-            cases = random_cases(args.n, args.seed, options, not args.no_true_max, overrides)
+        cases, overrides = campaign_cases(args)
         runs = run_cases(cases, args.jobs)
     except (ParameterError, ValueError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
@@ -323,6 +452,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     summary.update(overrides)
     summary['simulator_brake_delay'] = args.brake_delay
     summary['simulator_compliance'] = args.compliance
+    summary['seed'] = args.seed
     summary['wall_seconds'] = time.perf_counter() - started
     if args.plot:
         plot_runs(runs, args.plot, f'rms_brake_sim {args.command}, estimator {args.estimator}')

@@ -1,26 +1,384 @@
 """
-The numerical kernels of ``rigid_stop``, compiled by numba (no Python objects inside).
+The numerical kernels of ``braked_stop``, compiled by numba (no Python objects inside).
 
-The reduced chain (base eliminated, zero momentum) is a Lagrangian system whose kinetic energy is
-``qdot^T H(q) qdot / 2``: its equations are ``H qddot + c(q, qdot) = f`` with the Christoffel
-terms ``c_i = sum_jk (dH_ij/dq_k - dH_jk/dq_i / 2) qdot_j qdot_k``. Around the configuration of the
-command, ``H`` is taken to first order in the joint motion of the stop and the Christoffel
-symbols at the configuration: that keeps every term of the stop to the order of its travel. The
-stop is then integrated with the Coulomb stick-slip logic of :mod:`rigid_stop`, from event to
-event, in midpoint steps of at most ``dt_max``.
+Dynamics: the free-floating chain (base, links, payload) at zero total momentum. For joint
+positions ``q`` and rates ``qdot`` in ``joint_names`` order, :func:`reduced_dynamics` returns the
+joint-space inertia with the base eliminated, ``H = M_jj - M_jb M_bb^-1 M_bj``, and the
+velocity-product torques ``c = b_j - M_jb M_bb^-1 b_b`` of the same reduction, from a spatial
+composite-rigid-body pass (``M``) and a recursive Newton-Euler pass with zero accelerations
+(``b``) with the base moving so that the total momentum is zero. The reduced chain then obeys
+``H(q) qddot + c(q, qdot) = f``: exact, with no expansion about the start configuration.
+
+Brakes: a rigid joint (stiffness 0) is braked directly, Coulomb: it slips against its motion at
+its slip torque and sticks when its rate reaches zero, unless the rest of the chain loads it
+beyond that torque. A compliant joint has a torsional spring of stiffness ``k`` between a
+massless brake side and its link. Its link feels ``-k s``, with ``s`` the spring's windup: while
+the brake holds, ``s`` follows the link (``sdot = qdot``); once ``|k s|`` reaches the slip torque
+the brake slips and ``s`` stays at ``+-tau / k`` for as long as the link keeps moving that way.
+
+:func:`braked_stop` integrates this, after a coast with zero joint torque for the brake delay,
+with fixed-step fourth-order Runge-Kutta between events (a rate reaching zero, a stuck joint
+breaking loose, a spring reaching its slip torque), each located by regula falsi on the step. It
+measures the tool's largest excursion relative to the base with the exact kinematics at every
+step end and at each step's middle (cubic Hermite), and ends when every brake holds and, with
+springs, one period of the slowest spring mode has passed after that.
 """
 
+from collections import namedtuple
 import math
 
 import numba
 import numpy as np
 
-_TOL = 1e-9
+# how far an event function may end below zero and still count as on its event (relative)
+_EVENT_TOL = 1e-7
+# regula falsi passes to place an event inside a step
+_EVENT_PASSES = 40
+# a step reaches at most this many times the time to the next predicted event
+_EVENT_REACH = 1.5
+# consecutive events with no time between them before a stop is given up
+_ZENO = 100
+# how braked_stop ended
+STOPPED, OUT_OF_STEPS, NO_PHASE, TOO_FAR = 0, 1, 2, 3
+
+
+# A workspace for the dynamics: every array one call fills, allocated once per stop.
+Work = namedtuple('Work', ('rot', 'pos', 'sub', 'mass', 'moment', 'inertia', 'c_mass',
+                           'c_moment', 'c_inertia', 'mbj', 'mjj', 'vel', 'acc', 'force',
+                           'coupling', 'base', 'h', 'c', 'tmp6', 'low6'))
 
 
 @numba.njit(cache=True)
-def _solve_spd(a, b):
-    """Solve ``a x = b`` for a small symmetric positive definite ``a`` (Cholesky)."""
+def workspace(nb):
+    """Return a :data:`Work` for a chain of ``nb`` bodies (the base and N links)."""
+    n = nb - 1
+    return Work(np.zeros((nb, 3, 3)), np.zeros((nb, 3)), np.zeros((nb, 6)), np.zeros(nb),
+                np.zeros((nb, 3)), np.zeros((nb, 3, 3)), np.zeros(nb), np.zeros((nb, 3)),
+                np.zeros((nb, 3, 3)), np.zeros((6, n)), np.zeros((n, n)), np.zeros((nb, 6)),
+                np.zeros((nb, 6)), np.zeros((nb, 6)), np.zeros((6, n)), np.zeros(6),
+                np.zeros((n, n)), np.zeros(n), np.zeros(6), np.zeros((6, 6)))
+
+
+@numba.njit(cache=True)
+def _kinematics(chain, q, work):
+    """Fill the bodies' rotations, origins (base body frame) and motion subspaces at ``q``."""
+    rot, pos, sub = work.rot, work.pos, work.sub
+    nb = chain.parent.shape[0]
+    for a in range(3):
+        for b in range(3):
+            rot[0, a, b] = 1.0 if a == b else 0.0
+        pos[0, a] = 0.0
+    rj = np.empty((3, 3))
+    for i in range(1, nb):
+        par = chain.parent[i]
+        pr = chain.place_rot[i]
+        pp = chain.place_pos[i]
+        for a in range(3):
+            s = pos[par, a]
+            for b in range(3):
+                s += rot[par, a, b] * pp[b]
+                t = 0.0
+                for k in range(3):
+                    t += rot[par, a, k] * pr[k, b]
+                rj[a, b] = t
+            pos[i, a] = s
+        ax = chain.axis[i]
+        w0 = rj[0, 0] * ax[0] + rj[0, 1] * ax[1] + rj[0, 2] * ax[2]
+        w1 = rj[1, 0] * ax[0] + rj[1, 1] * ax[1] + rj[1, 2] * ax[2]
+        w2 = rj[2, 0] * ax[0] + rj[2, 1] * ax[1] + rj[2, 2] * ax[2]
+        value = q[chain.joint[i]]
+        if chain.prismatic[i]:
+            for a in range(3):
+                for b in range(3):
+                    rot[i, a, b] = rj[a, b]
+            pos[i, 0] += w0 * value
+            pos[i, 1] += w1 * value
+            pos[i, 2] += w2 * value
+            sub[i, 0] = sub[i, 1] = sub[i, 2] = 0.0
+            sub[i, 3], sub[i, 4], sub[i, 5] = w0, w1, w2
+        else:
+            # rj times the rotation about the local axis (Rodrigues)
+            sn, cs = math.sin(value), math.cos(value)
+            x, y, z = ax[0], ax[1], ax[2]
+            v = 1.0 - cs
+            loc = ((cs + x * x * v, x * y * v - z * sn, x * z * v + y * sn),
+                   (y * x * v + z * sn, cs + y * y * v, y * z * v - x * sn),
+                   (z * x * v - y * sn, z * y * v + x * sn, cs + z * z * v))
+            for a in range(3):
+                for b in range(3):
+                    rot[i, a, b] = rj[a, 0] * loc[0][b] + rj[a, 1] * loc[1][b] + \
+                        rj[a, 2] * loc[2][b]
+            px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+            sub[i, 0], sub[i, 1], sub[i, 2] = w0, w1, w2
+            sub[i, 3] = py * w2 - pz * w1
+            sub[i, 4] = pz * w0 - px * w2
+            sub[i, 5] = px * w1 - py * w0
+
+
+@numba.njit(cache=True)
+def kinematics(chain, q):
+    """
+    Return the bodies' rotations and origins in the base body's frame and the joint axes.
+
+    :param chain: a :class:`braked_stop.Chain`
+    :param q: joint positions, ``joint_names`` order
+    :returns: ``rot`` (N+1 x 3 x 3), ``pos`` (N+1 x 3) and the motion subspaces ``sub``
+        (N+1 x 6, ``[w; v]`` at the base origin; row 0 unused)
+    """
+    work = workspace(chain.parent.shape[0])
+    _kinematics(chain, q, work)
+    return work.rot, work.pos, work.sub
+
+
+@numba.njit(cache=True)
+def _tool_pose(chain, work):
+    """Return the tool frame's origin and rotation from filled kinematics."""
+    b = chain.tool_body
+    p = np.empty(3)
+    r = np.empty((3, 3))
+    for a in range(3):
+        s = work.pos[b, a]
+        for k in range(3):
+            s += work.rot[b, a, k] * chain.tool_pos[k]
+        p[a] = s
+        for c in range(3):
+            t = 0.0
+            for k in range(3):
+                t += work.rot[b, a, k] * chain.tool_rot[k, c]
+            r[a, c] = t
+    return p, r
+
+
+@numba.njit(cache=True)
+def tool_pose(chain, q):
+    """Return the tool frame's origin and rotation in the base body's frame at ``q``."""
+    work = workspace(chain.parent.shape[0])
+    _kinematics(chain, q, work)
+    return _tool_pose(chain, work)
+
+
+@numba.njit(cache=True)
+def _place_bodies(bodies, work):
+    """Fill each body's mass, first moment and inertia about the base origin (base axes)."""
+    rot, pos = work.rot, work.pos
+    for i in range(rot.shape[0]):
+        m = bodies.mass[i]
+        hl = bodies.moment[i]
+        il = bodies.inertia[i]
+        g = np.empty(3)
+        for a in range(3):
+            g[a] = rot[i, a, 0] * hl[0] + rot[i, a, 1] * hl[1] + rot[i, a, 2] * hl[2]
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        pg = px * g[0] + py * g[1] + pz * g[2]
+        pp = px * px + py * py + pz * pz
+        for a in range(3):
+            for b in range(3):
+                # (R I R^T)[a, b]
+                s = 0.0
+                for k in range(3):
+                    t = 0.0
+                    for m2 in range(3):
+                        t += il[k, m2] * rot[i, b, m2]
+                    s += rot[i, a, k] * t
+                work.inertia[i, a, b] = s - m * pos[i, a] * pos[i, b] - pos[i, a] * g[b] - \
+                    g[a] * pos[i, b]
+            work.inertia[i, a, a] += m * pp + 2.0 * pg
+            work.moment[i, a] = m * pos[i, a] + g[a]
+        work.mass[i] = m
+
+
+@numba.njit(cache=True)
+def _apply(m, h, inertia, vec, out):
+    """
+    Write the spatial inertia ``(m, h, I)`` times ``vec = [w; v]`` into ``out``.
+
+    That is ``[I w + h x v; w x h + m v]``.
+    """
+    w0, w1, w2, v0, v1, v2 = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
+    for a in range(3):
+        out[a] = inertia[a, 0] * w0 + inertia[a, 1] * w1 + inertia[a, 2] * w2
+    out[0] += h[1] * v2 - h[2] * v1
+    out[1] += h[2] * v0 - h[0] * v2
+    out[2] += h[0] * v1 - h[1] * v0
+    out[3] = w1 * h[2] - w2 * h[1] + m * v0
+    out[4] = w2 * h[0] - w0 * h[2] + m * v1
+    out[5] = w0 * h[1] - w1 * h[0] + m * v2
+
+
+@numba.njit(cache=True)
+def _cholesky6(a, low):
+    """Fill ``low`` with the Cholesky factor of the 6 x 6 ``a``; return False if not definite."""
+    for i in range(6):
+        for j in range(i + 1):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            if i == j:
+                if s <= 0.0:
+                    return False
+                low[i, i] = math.sqrt(s)
+            else:
+                low[i, j] = s / low[j, j]
+    return True
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(low, x):
+    """Overwrite ``x`` with ``a^-1 x`` given the Cholesky factor ``low`` of ``a``."""
+    n = x.shape[0]
+    for i in range(n):
+        s = x[i]
+        for k in range(i):
+            s -= low[i, k] * x[k]
+        x[i] = s / low[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= low[k, i] * x[k]
+        x[i] = s / low[i, i]
+
+
+@numba.njit(cache=True)
+def _dynamics(chain, bodies, q, qdot, work):
+    """Fill ``work.h`` and ``work.c`` at ``q, qdot``; return False when ``M_bb`` is singular."""
+    nb = chain.parent.shape[0]
+    n = nb - 1
+    _kinematics(chain, q, work)
+    _place_bodies(bodies, work)
+    sub = work.sub
+    cm, ch, ci = work.c_mass, work.c_moment, work.c_inertia
+    cm[:] = work.mass
+    ch[:] = work.moment
+    ci[:] = work.inertia
+    for i in range(nb - 1, 0, -1):
+        par = chain.parent[i]
+        cm[par] += cm[i]
+        for a in range(3):
+            ch[par, a] += ch[i, a]
+            for b in range(3):
+                ci[par, a, b] += ci[i, a, b]
+    mbj = work.mbj
+    col = work.tmp6
+    for i in range(1, nb):
+        _apply(cm[i], ch[i], ci[i], sub[i], col)
+        for r in range(6):
+            mbj[r, i - 1] = col[r]
+    mjj = work.mjj
+    for k in range(1, nb):
+        i = k
+        while i > 0:
+            v = 0.0
+            for r in range(6):
+                v += sub[i, r] * mbj[r, k - 1]
+            mjj[i - 1, k - 1] = v
+            mjj[k - 1, i - 1] = v
+            i = chain.parent[i]
+    # M_bb, the whole chain's spatial inertia, factored
+    mbb = np.empty((6, 6))
+    unit = np.zeros(6)
+    for r in range(6):
+        unit[:] = 0.0
+        unit[r] = 1.0
+        _apply(cm[0], ch[0], ci[0], unit, col)
+        for a in range(6):
+            mbb[a, r] = col[a]
+    low = work.low6
+    if not _cholesky6(mbb, low):
+        return False
+    # zero momentum: the base's twist
+    base = work.base
+    for r in range(6):
+        s = 0.0
+        for i in range(1, nb):
+            s += mbj[r, i - 1] * qdot[chain.joint[i]]
+        base[r] = -s
+    _cholesky_solve(low, base)
+    # Newton-Euler with zero accelerations: the bias forces
+    vel, acc, force = work.vel, work.acc, work.force
+    mom = np.empty(6)
+    for r in range(6):
+        vel[0, r] = base[r]
+        acc[0, r] = 0.0
+    for i in range(nb):
+        if i > 0:
+            par = chain.parent[i]
+            rate = qdot[chain.joint[i]]
+            # motion = S qdot; vel = vel_par + motion; acc = acc_par + vel x motion
+            m0, m1, m2 = sub[i, 0] * rate, sub[i, 1] * rate, sub[i, 2] * rate
+            m3, m4, m5 = sub[i, 3] * rate, sub[i, 4] * rate, sub[i, 5] * rate
+            for r in range(6):
+                vel[i, r] = vel[par, r] + sub[i, r] * rate
+            w0, w1, w2 = vel[i, 0], vel[i, 1], vel[i, 2]
+            u0, u1, u2 = vel[i, 3], vel[i, 4], vel[i, 5]
+            acc[i, 0] = acc[par, 0] + w1 * m2 - w2 * m1
+            acc[i, 1] = acc[par, 1] + w2 * m0 - w0 * m2
+            acc[i, 2] = acc[par, 2] + w0 * m1 - w1 * m0
+            acc[i, 3] = acc[par, 3] + w1 * m5 - w2 * m4 + u1 * m2 - u2 * m1
+            acc[i, 4] = acc[par, 4] + w2 * m3 - w0 * m5 + u2 * m0 - u0 * m2
+            acc[i, 5] = acc[par, 5] + w0 * m4 - w1 * m3 + u0 * m1 - u1 * m0
+        # force = I acc + vel x* (I vel)
+        _apply(work.mass[i], work.moment[i], work.inertia[i], acc[i], col)
+        _apply(work.mass[i], work.moment[i], work.inertia[i], vel[i], mom)
+        w0, w1, w2 = vel[i, 0], vel[i, 1], vel[i, 2]
+        u0, u1, u2 = vel[i, 3], vel[i, 4], vel[i, 5]
+        n0, n1, n2, f0, f1, f2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
+        force[i, 0] = col[0] + w1 * n2 - w2 * n1 + u1 * f2 - u2 * f1
+        force[i, 1] = col[1] + w2 * n0 - w0 * n2 + u2 * f0 - u0 * f2
+        force[i, 2] = col[2] + w0 * n1 - w1 * n0 + u0 * f1 - u1 * f0
+        force[i, 3] = col[3] + w1 * f2 - w2 * f1
+        force[i, 4] = col[4] + w2 * f0 - w0 * f2
+        force[i, 5] = col[5] + w0 * f1 - w1 * f0
+    for i in range(nb - 1, 0, -1):
+        par = chain.parent[i]
+        for r in range(6):
+            force[par, r] += force[i, r]
+    # the base eliminated: H = M_jj - M_jb M_bb^-1 M_bj, c = b_j - M_jb M_bb^-1 b_b
+    coupling = work.coupling
+    for k in range(n):
+        for r in range(6):
+            col[r] = mbj[r, k]
+        _cholesky_solve(low, col)
+        for r in range(6):
+            coupling[r, k] = col[r]
+    for r in range(6):
+        col[r] = force[0, r]
+    _cholesky_solve(low, col)
+    h, c = work.h, work.c
+    for a in range(1, nb):
+        ja = chain.joint[a]
+        s = 0.0
+        for r in range(6):
+            s += sub[a, r] * force[a, r] - mbj[r, a - 1] * col[r]
+        c[ja] = s
+        for b in range(a, nb):
+            s = mjj[a - 1, b - 1]
+            for r in range(6):
+                s -= mbj[r, a - 1] * coupling[r, b - 1]
+            h[ja, chain.joint[b]] = s
+            h[chain.joint[b], ja] = s
+    return True
+
+
+@numba.njit(cache=True)
+def reduced_dynamics(chain, bodies, q, qdot):
+    """
+    Return ``H`` and ``c`` of the zero-momentum chain at ``q, qdot`` (``joint_names`` order).
+
+    :param chain: a :class:`braked_stop.Chain`
+    :param bodies: a :class:`braked_stop.Bodies` (body 0 the base, the payload in its link)
+    :returns: ``(h, c)``: ``H`` [kg m^2] and the velocity-product torques [N m]; nan when the
+        chain's inertia is singular
+    """
+    work = workspace(chain.parent.shape[0])
+    if not _dynamics(chain, bodies, q, qdot, work):
+        work.h[:] = np.nan
+        work.c[:] = np.nan
+    return work.h.copy(), work.c.copy()
+
+
+@numba.njit(cache=True)
+def solve_spd(a, b):
+    """Solve ``a x = b`` for a small symmetric positive definite ``a`` (Cholesky; nan if not)."""
     n = a.shape[0]
     low = np.zeros((n, n))
     for i in range(n):
@@ -49,243 +407,681 @@ def _solve_spd(a, b):
     return x
 
 
-@numba.njit(cache=True)
-def reduced_inertia(mass, joints):
-    """
-    Return ``M_jj - M_jb M_bb^-1 M_bj`` from a floating-base mass matrix (base first, 6 dofs).
-
-    :param mass: the full (symmetric) mass matrix
-    :param joints: the velocity indices of the governed joints
-    """
-    n = joints.shape[0]
-    m_bb = mass[:6, :6].copy()
-    h = np.empty((n, n))
-    coupling = np.empty((6, n))
-    for k in range(n):
-        coupling[:, k] = _solve_spd(m_bb, mass[:6, joints[k]].copy())
-    for i in range(n):
-        for k in range(n):
-            s = mass[joints[i], joints[k]]
-            for b in range(6):
-                s -= mass[b, joints[i]] * coupling[b, k]
-            h[i, k] = s
-    return h
+# ----------------------------------------------------------------------------------------
+# Coulomb brakes: which joints slip
 
 
 @numba.njit(cache=True)
-def local_model(masses, joints, step):
+def _accelerations(h, c, torque, free):
     """
-    Return ``H``, its derivatives and the Christoffel symbols from mass matrices.
+    Return the accelerations with the free joints driven by ``torque`` and the others held.
 
-    :param masses: the mass matrix at the configuration, then at each joint moved by ``step``
-        (their upper triangles, as pinocchio's CRBA fills them; overwritten symmetric)
-    :param joints: the velocity indices of the governed joints
-    :param step: the finite-difference step [rad]
-    :returns: ``h`` (n x n), ``dh[k] = dH/dq_k`` and ``gamma[i, j, k]`` with
-        ``c_i = sum_jk gamma[i, j, k] qdot_j qdot_k``
+    :returns: ``(qddot, hold)``: ``hold`` the torque each held joint's brake must supply
     """
-    n = joints.shape[0]
-    nv = masses.shape[1]
-    for m in range(masses.shape[0]):
-        for i in range(nv):
-            for j in range(i):
-                masses[m, i, j] = masses[m, j, i]
-    h = reduced_inertia(masses[0], joints)
-    dh = np.empty((n, n, n))
-    for k in range(n):
-        dh[k] = (reduced_inertia(masses[k + 1], joints) - h) / step
-    gamma = np.empty((n, n, n))
-    for i in range(n):
-        for j in range(n):
-            for k in range(n):
-                gamma[i, j, k] = dh[k, i, j] - 0.5 * dh[i, j, k]
-    return h, dh, gamma
-
-
-@numba.njit(cache=True)
-def _slipping_accelerations(h, c, tau, slipping, signs):
-    """Return the accelerations with the slipping joints braked and the others held."""
-    n = tau.shape[0]
-    idx = np.flatnonzero(slipping)
-    acc = np.zeros(n)
+    n = c.shape[0]
+    idx = np.flatnonzero(free)
     m = idx.shape[0]
-    if m == 0:
-        return acc
-    sub = np.empty((m, m))
-    rhs = np.empty(m)
-    for a in range(m):
-        rhs[a] = -tau[idx[a]] * signs[idx[a]] - c[idx[a]]
-        for b in range(m):
-            sub[a, b] = h[idx[a], idx[b]]
-    x = _solve_spd(sub, rhs)
-    for a in range(m):
-        acc[idx[a]] = x[a]
-    return acc
+    acc = np.zeros(n)
+    if m > 0:
+        sub = np.empty((m, m))
+        rhs = np.empty(m)
+        for a in range(m):
+            rhs[a] = torque[idx[a]] - c[idx[a]]
+            for b in range(m):
+                sub[a, b] = h[idx[a], idx[b]]
+        x = solve_spd(sub, rhs)
+        for a in range(m):
+            acc[idx[a]] = x[a]
+    hold = np.zeros(n)
+    for i in range(n):
+        if not free[i]:
+            s = c[i]
+            for k in range(n):
+                s += h[i, k] * acc[k]
+            hold[i] = s
+    return acc, hold
 
 
 @numba.njit(cache=True)
-def _phase(h, c, tau, moving, signs):
-    """
-    Return the Coulomb-consistent accelerations, slipping set and signs, and whether one exists.
+def _torques(tau, stiffness, windup, rigid, slipping, signs):
+    """Return the joint torques of the free joints and which joints are free."""
+    n = tau.shape[0]
+    torque = np.zeros(n)
+    free = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if not rigid[i]:
+            free[i] = True
+            torque[i] = -stiffness[i] * windup[i]
+        elif slipping[i]:
+            free[i] = True
+            torque[i] = -tau[i] * signs[i]
+    return torque, free
 
-    Moving joints slip against their motion. For the joints at rest every stick/slip choice is
-    tried, fewest slipping first: a choice holds when every stuck joint needs no more than its
-    brake to stay stuck, and every joint that starts to slip accelerates the way it slips.
+
+@numba.njit(cache=True)
+def _phase(h, c, tau, stiffness, windup, rigid, slipping, signs, breaking):
+    """
+    Choose which of the rigid joints at rest slip, so that the choice is Coulomb-consistent.
+
+    Moving rigid joints slip against their motion and compliant joints feel their springs. For
+    the rigid joints at rest every stick/slip choice is tried, fewest slipping first: a choice
+    holds when every held joint needs no more than its brake, and every joint that starts to slip
+    accelerates the way it slips.
+
+    :param breaking: a held joint whose load has just reached its brake (-1: none); it slips
+        in every choice tried first, since it holds no more than its brake at this instant and
+        more the next (the choices without it are tried after)
+    :returns: ``(slipping, signs, found)``
+    """
+    rest = np.flatnonzero(rigid & ~slipping)
+    nr = rest.shape[0]
+    tol = _EVENT_TOL * max(np.max(tau), 1.0)
+    forced = -1
+    forced_sign = 0.0
+    for r in range(nr):
+        if rest[r] == breaking:
+            forced = r
+            # it slips the way its load pushes it: against the torque its brake holds
+            torque, free = _torques(tau, stiffness, windup, rigid, slipping, signs)
+            _, hold = _accelerations(h, c, torque, free)
+            forced_sign = -1.0 if hold[breaking] > 0.0 else 1.0
+    for attempt in range(2 if forced >= 0 else 1):
+        found, trial_slip, trial = _search(h, c, tau, stiffness, windup, rigid, slipping, signs,
+                                           rest, forced if attempt == 0 else -1, forced_sign,
+                                           tol)
+        if found:
+            return trial_slip, trial, True
+    return slipping, signs, False
+
+
+@numba.njit(cache=True)
+def _search(h, c, tau, stiffness, windup, rigid, slipping, signs, rest, forced, forced_sign,
+            tol):
+    """
+    Try the stick/slip choices of :func:`_phase`.
+
+    :param forced: a rest index that slips in every choice, with ``forced_sign``, and whose
+        acceleration is not tested (at the instant it breaks loose it is zero); -1: none
     """
     n = tau.shape[0]
-    rest = np.flatnonzero(~moving)
     nr = rest.shape[0]
-    tol = _TOL * max(np.max(tau), 1.0)
     for count in range(nr + 1):
         for mask in range(1 << nr):
             bits = 0
             for r in range(nr):
                 bits += (mask >> r) & 1
-            if bits != count:
+            if bits != count or (forced >= 0 and not (mask >> forced) & 1):
                 continue
             for sign_mask in range(1 << count):
-                slipping = moving.copy()
+                trial_slip = slipping.copy()
                 trial = signs.copy()
                 b = 0
+                skip = False
                 for r in range(nr):
                     if (mask >> r) & 1:
-                        slipping[rest[r]] = True
+                        trial_slip[rest[r]] = True
                         trial[rest[r]] = 1.0 if (sign_mask >> b) & 1 == 0 else -1.0
+                        if r == forced:
+                            skip = trial[rest[r]] != forced_sign
                         b += 1
-                acc = _slipping_accelerations(h, c, tau, slipping, trial)
+                if skip:
+                    continue
+                torque, free = _torques(tau, stiffness, windup, rigid, trial_slip, trial)
+                acc, hold = _accelerations(h, c, torque, free)
                 ok = True
                 for i in range(n):
                     if not math.isfinite(acc[i]):
                         ok = False
                         break
-                    if slipping[i]:
-                        if not moving[i] and acc[i] * trial[i] <= 0.0:
+                    if not rigid[i]:
+                        continue
+                    if trial_slip[i]:
+                        if forced >= 0 and i == rest[forced]:
+                            continue
+                        if not slipping[i] and acc[i] * trial[i] <= 0.0:
                             ok = False
                             break
-                    else:
-                        hold = c[i]
-                        for k in range(n):
-                            hold += h[i, k] * acc[k]
-                        if abs(hold) > tau[i] + tol:
-                            ok = False
-                            break
+                    elif abs(hold[i]) > tau[i] + tol:
+                        ok = False
+                        break
                 if ok:
-                    return acc, slipping, trial, True
-    return np.zeros(n), moving, signs, False
+                    return True, trial_slip, trial
+    return False, slipping, signs
+
+
+# ----------------------------------------------------------------------------------------
+# the integration
 
 
 @numba.njit(cache=True)
-def _dynamics(h0, dh, gamma, dq, qdot):
-    """Return ``H`` at joint motion ``dq`` (first order) and the Christoffel terms at ``qdot``."""
-    n = qdot.shape[0]
-    h = np.empty((n, n))
+def _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs, braking):
+    """Return ``dy/dt`` of ``y = [q, qdot, windup]`` in the current phase, and the hold torques."""
+    if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
+        return np.full(3 * n, np.nan), np.zeros(n)
+    if braking:
+        torque, free = _torques(tau, stiffness, y[2 * n:], rigid, slipping, signs)
+    else:
+        torque = np.zeros(n)
+        free = np.ones(n, dtype=np.bool_)
+    acc, hold = _accelerations(work.h, work.c, torque, free)
+    dy = np.zeros(3 * n)
     for i in range(n):
-        for j in range(n):
-            s = h0[i, j]
-            for k in range(n):
-                s += dh[k, i, j] * dq[k]
-            h[i, j] = s
-    c = np.zeros(n)
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            if qdot[j] == 0.0:
-                continue
-            t = 0.0
-            for k in range(n):
-                t += gamma[i, j, k] * qdot[k]
-            s += t * qdot[j]
-        c[i] = s
-    return h, c
+        dy[i] = y[n + i]
+        dy[n + i] = acc[i]
+        if braking and not rigid[i] and not slipping[i]:
+            dy[2 * n + i] = y[n + i]
+    return dy, hold
+
+
+# Dormand and Prince's embedded 5(4) pair: nodes, stages, the fifth-order weights (the last
+# stage is the derivative at the step's end, reused as the next step's first) and the weights
+# of the difference to the fourth-order solution.
+_DP_A = ((0.2, 0.0, 0.0, 0.0, 0.0), (3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0),
+         (44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0),
+         (19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0),
+         (9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0))
+_DP_B = (35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0)
+_DP_E = (71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
+         22.0 / 525.0, -1.0 / 40.0)
 
 
 @numba.njit(cache=True)
-def braked_stop(h0, dh, gamma, jac, tau, qdot0, dt_max, max_steps):
+def _dp5(chain, bodies, work, y, k1, dt, n, tau, stiffness, rigid, slipping, signs, braking,
+         scales):
     """
-    Integrate the braked stop from joint rates ``qdot0``.
+    Return one Dormand-Prince step of ``dt`` from ``y`` (``k1``: dy/dt at ``y``).
 
-    :param h0: the reduced inertia at the configuration
-    :param dh: its derivatives (zeros: constant inertia)
-    :param gamma: the Christoffel symbols (zeros: no velocity-product terms)
-    :param jac: 6 x n Jacobian of the tool relative to the base (rows v; w)
-    :param tau: brake slip torques
-    :param qdot0: initial joint rates
-    :param dt_max: longest step; with constant inertia and no velocity-product terms the
-        accelerations are constant between events and any step is exact
+    :param scales: each component's error scale (the error counted is the largest ratio)
+    :returns: ``(y_end, dy/dt at y_end, hold torques at y_end, error)``: the error is the
+        largest ratio of the embedded fourth-order difference to its scale
+    """
+    m = y.shape[0]
+    ks = np.empty((7, m))
+    ks[0] = k1
+    hold = np.zeros(n)
+    for stage in range(5):
+        trial = y.copy()
+        row = _DP_A[stage]
+        for j in range(stage + 1):
+            if row[j] != 0.0:
+                trial += (dt * row[j]) * ks[j]
+        ks[stage + 1], hold = _derivative(chain, bodies, work, trial, n, tau, stiffness, rigid,
+                                          slipping, signs, braking)
+    out = y.copy()
+    for j in range(6):
+        if _DP_B[j] != 0.0:
+            out += (dt * _DP_B[j]) * ks[j]
+    for i in range(n):
+        if braking and rigid[i] and not slipping[i]:
+            # a held rigid joint stays where it is
+            out[n + i] = 0.0
+    ks[6], hold = _derivative(chain, bodies, work, out, n, tau, stiffness, rigid, slipping,
+                              signs, braking)
+    err = 0.0
+    for i in range(m):
+        e = 0.0
+        for j in range(7):
+            e += _DP_E[j] * ks[j, i]
+        err = max(err, abs(dt * e) / scales[i])
+    return out, ks[6].copy(), hold, err
+
+
+@numba.njit(cache=True)
+def _events(y, hold, n, tau, stiffness, rigid, slipping, signs, rate_scale):
+    """
+    Return the event functions of the phase, each positive inside it, scaled to order one.
+
+    Rigid slipping: its rate along its slip; rigid held: brake torque minus the torque it holds;
+    compliant slipping: its rate along its slip; compliant held: slip windup minus its windup.
+    """
+    g = np.empty(n)
+    for i in range(n):
+        if slipping[i]:
+            g[i] = y[n + i] * signs[i] / rate_scale
+        elif rigid[i]:
+            g[i] = (tau[i] - abs(hold[i])) / max(tau[i], 1e-300)
+        else:
+            limit = tau[i] / stiffness[i]
+            g[i] = (limit - abs(y[2 * n + i])) / limit
+    return g
+
+
+@numba.njit(cache=True)
+def _event_slopes(k, n, rigid, slipping, signs, windup, stiffness, tau, rate_scale):
+    """Return each event function's time derivative where it is a state (nan for hold ones)."""
+    d = np.full(n, np.nan)
+    for i in range(n):
+        if slipping[i]:
+            d[i] = k[n + i] * signs[i] / rate_scale
+        elif not rigid[i]:
+            limit = tau[i] / stiffness[i]
+            d[i] = -k[2 * n + i] * (1.0 if windup[i] >= 0.0 else -1.0) / limit
+    return d
+
+
+@numba.njit(cache=True)
+def _first_root(g0, d0, g1, d1, step):
+    """
+    Return the fraction of the step where an event function first crosses zero.
+
+    A cubic Hermite through its values and slopes at both ends when the slopes are known,
+    else a straight line.
+    """
+    if not (math.isfinite(d0) and math.isfinite(d1)):
+        return max(g0, 0.0) / (max(g0, 0.0) - g1)
+    a0, b0 = max(g0, 0.0), d0 * step
+    b1 = d1 * step
+
+    def value(x):
+        x2 = x * x
+        x3 = x2 * x
+        return (2 * x3 - 3 * x2 + 1) * a0 + (x3 - 2 * x2 + x) * b0 + (-2 * x3 + 3 * x2) * g1 + \
+            (x3 - x2) * b1
+
+    lo, hi = 0.0, 1.0
+    # the first sign change on a grid, then bisection
+    prev = a0
+    for k in range(1, 9):
+        x = k / 8.0
+        v = value(x)
+        if v < 0.0 <= prev:
+            lo, hi = x - 0.125, x
+            break
+        prev = v
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if value(mid) < 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@numba.njit(cache=True)
+def _excursion(chain, work, q, p0, r0):
+    """Return the tool's distance from ``p0`` and eigen-angle from ``r0`` at ``q``."""
+    _kinematics(chain, q, work)
+    p, r = _tool_pose(chain, work)
+    d = p - p0
+    cos = 0.5 * (np.sum(r0 * r) - 1.0)
+    return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), \
+        math.acos(max(-1.0, min(1.0, cos)))
+
+
+@numba.njit(cache=True)
+def _spring_periods(h, stiffness, rigid):
+    """Return the periods of the fastest and slowest spring modes (rigid joints held) [s]."""
+    idx = np.flatnonzero(~rigid)
+    m = idx.shape[0]
+    if m == 0:
+        return 0.0, math.inf
+    sub = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            sub[a, b] = h[idx[a], idx[b]]
+    # the eigenvalues of the symmetric K^-1/2 H K^-1/2 are 1 / omega^2
+    for a in range(m):
+        for b in range(m):
+            sub[a, b] /= math.sqrt(stiffness[idx[a]] * stiffness[idx[b]])
+    low, high = _symmetric_extremes(sub)
+    # 1 / omega^2 ranges over [low, high]
+    return 2.0 * math.pi * math.sqrt(low), 2.0 * math.pi * math.sqrt(high)
+
+
+@numba.njit(cache=True)
+def _symmetric_extremes(a):
+    """Return the smallest and largest eigenvalues of a small symmetric matrix (Jacobi)."""
+    m = a.shape[0]
+    w = a.copy()
+    for _ in range(50):
+        off = 0.0
+        for p in range(m - 1):
+            for r in range(p + 1, m):
+                off = max(off, abs(w[p, r]))
+        if off <= 1e-14 * max(np.abs(w).max(), 1e-300):
+            break
+        for p in range(m - 1):
+            for r in range(p + 1, m):
+                if w[p, r] == 0.0:
+                    continue
+                theta = (w[r, r] - w[p, p]) / (2.0 * w[p, r])
+                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                cs = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * cs
+                for k in range(m):
+                    x, z = w[k, p], w[k, r]
+                    w[k, p] = cs * x - sn * z
+                    w[k, r] = sn * x + cs * z
+                for k in range(m):
+                    x, z = w[p, k], w[r, k]
+                    w[p, k] = cs * x - sn * z
+                    w[r, k] = sn * x + cs * z
+    lo = math.inf
+    hi = -math.inf
+    for k in range(m):
+        lo = min(lo, w[k, k])
+        hi = max(hi, w[k, k])
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol, coarseness,
+                max_steps, max_distance, max_angle):
+    """
+    Integrate the coast for ``delay`` and the braked stop from ``q0, qdot0``.
+
+    The steps are chosen so that each one's error estimate (the embedded fourth-order
+    difference) stays below ``tol`` times its scale: ``time_scale`` times the largest initial
+    rate for the positions, that rate for the rates, the slip windup for the springs' windups.
+
+    :param chain: a :class:`braked_stop.Chain`
+    :param bodies: a :class:`braked_stop.Bodies`
+    :param q0: joint positions [rad or m]
+    :param qdot0: joint rates at the stop decision [rad/s or m/s]
+    :param tau: brake slip torques [N m]
+    :param stiffness: joint stiffness, 0 for a rigid joint [N m/rad]
+    :param delay: time from the decision to brake engagement [s]
+    :param time_scale: the expected length of the stop [s]; no step is longer than a quarter
+        of it (with springs, than a twentieth of the fastest mode's period)
+    :param tol: the relative local error allowed per step
+    :param coarseness: a factor on every limit of the step (1; 2 for the run that bounds the
+        error, together with ``tol`` times 32)
     :param max_steps: steps before giving up
-    :returns: (distance, angle, time, events, stopped, final joint motion)
+    :param max_distance: a travel at which to give up: the stop is known to be too long [m]
+    :param max_angle: likewise, a rotation [rad]
+    :returns: ``(distance, angle, time, events, status, steps)``: the largest tool excursion
+        relative to the base [m, rad], the time until every brake held [s], and how it ended:
+        :data:`STOPPED`, :data:`OUT_OF_STEPS`, :data:`NO_PHASE` (no Coulomb-consistent choice or a
+        singular inertia) or :data:`TOO_FAR`
     """
     n = tau.shape[0]
-    qdot = qdot0.copy()
-    scale = 0.0
+    work = workspace(chain.parent.shape[0])
+    rigid = stiffness <= 0.0
+    y = np.zeros(3 * n)
+    y[:n] = q0
+    y[n:2 * n] = qdot0
+    rate_scale = max(np.max(np.abs(qdot0)), 1e-300)
+    scales = np.empty(3 * n)
     for i in range(n):
-        scale = max(scale, abs(qdot[i]))
-    if scale == 0.0:
-        return 0.0, 0.0, 0.0, 0, True, np.zeros(n)
-    eps = 1e-12 * scale
-    slipping = np.abs(qdot) > eps
-    signs = np.sign(qdot)
+        scales[i] = tol * rate_scale * time_scale
+        scales[n + i] = tol * rate_scale
+        scales[2 * n + i] = tol * (tau[i] / stiffness[i] if not rigid[i] else 1.0)
+    _kinematics(chain, q0, work)
+    p0, r0 = _tool_pose(chain, work)
+    slipping = np.zeros(n, dtype=np.bool_)
+    signs = np.zeros(n)
+    distance = 0.0
+    angle = 0.0
+    t = 0.0
+    events = 0
+    steps = 0
+    braking = delay <= 0.0
+    held_since = -1.0
+    window = 0.0
+    dt_max = 0.25 * time_scale * coarseness
+    instant = 0
+    if not np.all(rigid):
+        if not _dynamics(chain, bodies, q0, qdot0, work):
+            return distance, angle, t, events, NO_PHASE, steps
+        fast, slow = _spring_periods(work.h, stiffness, rigid)
+        dt_max = min(dt_max, coarseness * fast / 20.0)
+        window = slow
+    if braking:
+        slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness, rigid)
+        if not ok:
+            return distance, angle, t, events, NO_PHASE, steps
+    h = dt_max / 8.0
+    k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs,
+                           braking)
+    while steps < max_steps:
+        if braking and not np.any(slipping) and _rigid_at_rest(y, n, rigid):
+            # every brake holds: done, or, with springs, once the slowest mode has swung
+            if held_since < 0.0:
+                held_since = t
+            if t - held_since >= window:
+                return distance, angle, held_since, events, STOPPED, steps
+        else:
+            held_since = -1.0
+        if not np.all(np.isfinite(k1)):
+            return distance, angle, t, events, NO_PHASE, steps
+        step = min(h, dt_max, coarseness * _EVENT_REACH * _time_to_event(
+            k1, y, n, tau, stiffness, rigid, slipping, signs))
+        if not braking:
+            step = min(step, delay - t)
+        if held_since >= 0.0:
+            step = min(step, held_since + window - t + 1e-12)
+        step = max(step, 1e-12 * time_scale)
+        y1, k_end, hold_end, err = _dp5(chain, bodies, work, y, k1, step, n, tau, stiffness,
+                                        rigid, slipping, signs, braking, scales)
+        steps += 1
+        if not err <= 1.0:
+            # rejected: a shorter step
+            h = step * (max(0.1, 0.9 * err ** -0.2) if math.isfinite(err) else 0.1)
+            continue
+        h = step * (min(4.0, 0.9 * err ** -0.2) if err > 0.0 else 4.0)
+        hit = -1
+        if braking:
+            y1, k_end, hold_end, step, hit = _locate_event(
+                chain, bodies, work, y, k1, hold, step, y1, k_end, hold_end, n, tau, stiffness,
+                rigid, slipping, signs, rate_scale, scales)
+        # the largest excursion: the step's middle (cubic Hermite) and its end
+        mid = 0.5 * (y[:n] + y1[:n]) + 0.125 * step * (y[n:2 * n] - y1[n:2 * n])
+        for probe in (mid, y1[:n]):
+            dist, ang = _excursion(chain, work, probe, p0, r0)
+            distance = max(distance, dist)
+            angle = max(angle, ang)
+        if distance > max_distance or angle > max_angle:
+            return distance, angle, t, events, TOO_FAR, steps
+        y = y1
+        k1, hold = k_end, hold_end
+        t += step
+        if not braking:
+            if t >= delay - 1e-12:
+                braking = True
+                slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness,
+                                                     rigid)
+                if not ok:
+                    return distance, angle, t, events, NO_PHASE, steps
+                k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid,
+                                       slipping, signs, braking)
+            continue
+        if hit >= 0:
+            events += 1
+            instant = instant + 1 if step <= 1e-12 * time_scale else 0
+            if instant > _ZENO:
+                # events without time passing: no stop can be vouched for
+                return distance, angle, t, events, NO_PHASE, steps
+            if rigid[hit]:
+                breaking = -1 if slipping[hit] else hit
+                if slipping[hit]:
+                    y[n + hit] = 0.0
+                    slipping[hit] = False
+                if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
+                    return distance, angle, t, events, NO_PHASE, steps
+                slipping, signs, ok = _phase(work.h, work.c, tau, stiffness, y[2 * n:], rigid,
+                                             slipping, signs, breaking)
+                if not ok:
+                    return distance, angle, t, events, NO_PHASE, steps
+            elif slipping[hit]:
+                slipping[hit] = False
+            else:
+                slipping[hit] = True
+                signs[hit] = 1.0 if y[2 * n + hit] > 0.0 else -1.0
+                y[2 * n + hit] = signs[hit] * tau[hit] / stiffness[hit]
+            k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping,
+                                   signs, braking)
+    return distance, angle, t, events, OUT_OF_STEPS, steps
+
+
+@numba.njit(cache=True)
+def _locate_event(chain, bodies, work, y, k1, hold0, step, y1, k_hi, hold_hi, n, tau,
+                  stiffness, rigid, slipping, signs, rate_scale, scales):
+    """
+    Return the step cut at the first event inside it: ``(y_end, dy/dt, hold, step, joint)``.
+
+    The crossing of each event function is first placed on a cubic Hermite of the step (or a
+    line, for the hold torques), then refined by regula falsi; a pass that lands short of the
+    event moves the bracket's start, one past it its end. When the passes run out the step ends
+    at the bracket's start (no event yet: the next step goes on from there), or, if that is still
+    the step's start, at its end with the event taken there. ``joint`` is -1 when no event ends
+    the step.
+    """
+    g_hi = _events(y1, hold_hi, n, tau, stiffness, rigid, slipping, signs, rate_scale)
+    if np.min(g_hi) >= -_EVENT_TOL:
+        return y1, k_hi, hold_hi, step, -1
+    g_lo = _events(y, hold0, n, tau, stiffness, rigid, slipping, signs, rate_scale)
+    d_lo = _event_slopes(k1, n, rigid, slipping, signs, y[2 * n:], stiffness, tau, rate_scale)
+    d_hi = _event_slopes(k_hi, n, rigid, slipping, signs, y1[2 * n:], stiffness, tau,
+                         rate_scale)
+    lo, hi = 0.0, step
+    y_lo, k_lo, h_lo = y, k1, hold0
+    crossing = g_hi < -_EVENT_TOL
+    clear = g_lo > _EVENT_TOL
+    for i in range(n):
+        if crossing[i] and not clear[i]:
+            # on its event already at the step's start (within the tolerance): take it there
+            return y, k1, hold0, 0.0, i
+    for attempt in range(_EVENT_PASSES):
+        frac = 1.0
+        for i in range(n):
+            if g_hi[i] < -_EVENT_TOL:
+                if attempt == 0:
+                    f = _first_root(g_lo[i], d_lo[i], g_hi[i], d_hi[i], hi - lo)
+                else:
+                    f = max(g_lo[i], 0.0) / (max(g_lo[i], 0.0) - g_hi[i])
+                frac = min(frac, f)
+        trial = lo + min(max(frac, 1e-6), 1.0 - 1e-9) * (hi - lo)
+        y_t, k_t, hold_t, _ = _dp5(chain, bodies, work, y, k1, trial, n, tau, stiffness, rigid,
+                                   slipping, signs, True, scales)
+        g_t = _events(y_t, hold_t, n, tau, stiffness, rigid, slipping, signs, rate_scale)
+        if np.min(g_t) < -_EVENT_TOL:
+            hi, g_hi, y1, k_hi, hold_hi = trial, g_t, y_t, k_t, hold_t
+        else:
+            lo, g_lo, y_lo, k_lo, h_lo = trial, g_t, y_t, k_t, hold_t
+            # on the event: one of the functions that crossed is at zero (a joint that has just
+            # begun to slip sits at zero too, but moving away from it)
+            best = -1
+            for i in range(n):
+                if crossing[i] and clear[i] and g_t[i] <= _EVENT_TOL and \
+                        (best < 0 or g_t[i] < g_t[best]):
+                    best = i
+            if best >= 0:
+                return y_t, k_t, hold_t, trial, best
+        if hi - lo <= 1e-9 * step:
+            # a function that started on zero (a joint that had just begun to slip) has its
+            # crossing bracketed this closely: the event is at the bracket's end
+            return y1, k_hi, hold_hi, hi, np.argmin(g_hi)
+    if lo > 0.0:
+        return y_lo, k_lo, h_lo, lo, -1
+    return y1, k_hi, hold_hi, hi, np.argmin(g_hi)
+
+
+@numba.njit(cache=True)
+def _time_to_event(k, y, n, tau, stiffness, rigid, slipping, signs):
+    """
+    Return the time the present rates and accelerations take to the first event they predict.
+
+    A slipping joint's rate reaching zero, a held spring's windup reaching its slip torque. A
+    step of a few times this is what the dynamics can change over without passing an event
+    unseen; held rigid joints predict nothing (their loads are checked at every step's end).
+    """
+    best = math.inf
+    for i in range(n):
+        if slipping[i]:
+            if k[n + i] * signs[i] < 0.0 and y[n + i] * signs[i] > 0.0:
+                best = min(best, -y[n + i] / k[n + i])
+        elif not rigid[i] and y[n + i] != 0.0:
+            limit = tau[i] / stiffness[i]
+            toward = y[n + i] * (1.0 if y[2 * n + i] >= 0.0 else -1.0)
+            if toward > 0.0:
+                best = min(best, (limit - abs(y[2 * n + i])) / toward)
+            else:
+                best = min(best, (limit + abs(y[2 * n + i])) / -toward)
+    return best
+
+
+@numba.njit(cache=True)
+def _rigid_at_rest(y, n, rigid):
+    for i in range(n):
+        if rigid[i] and y[n + i] != 0.0:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _start_braking(chain, bodies, work, y, n, tau, stiffness, rigid):
+    """Return the slip set when the brakes engage: moving rigid joints slip, springs unwound."""
+    slipping = np.zeros(n, dtype=np.bool_)
+    signs = np.zeros(n)
+    scale = max(np.max(np.abs(y[n:2 * n])), 1e-300)
+    for i in range(n):
+        if rigid[i] and abs(y[n + i]) > _EVENT_TOL * scale:
+            slipping[i] = True
+            signs[i] = 1.0 if y[n + i] > 0.0 else -1.0
+        elif rigid[i]:
+            y[n + i] = 0.0
+    if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
+        return slipping, signs, False
+    return _phase(work.h, work.c, tau, stiffness, y[2 * n:], rigid, slipping, signs, -1)
+
+
+@numba.njit(cache=True)
+def frozen_stop(chain, bodies, q0, qdot0, tau):
+    """
+    Return the stop with ``H`` frozen at ``q0`` and no velocity-product torques: a first guess.
+
+    The accelerations are then constant between events and each phase is solved exactly; every
+    joint is taken as rigid and the brakes act at once. The travel grows exactly with the square
+    of the speed.
+
+    :returns: ``(distance, angle, time)`` [m, rad, s], nan when no Coulomb-consistent stop exists
+    """
+    n = tau.shape[0]
+    work = workspace(chain.parent.shape[0])
+    if not _dynamics(chain, bodies, q0, np.zeros(n), work):
+        return math.nan, math.nan, math.nan
+    h = work.h.copy()
+    c = np.zeros(n)
+    rigid = np.ones(n, dtype=np.bool_)
+    none = np.zeros(n)
+    _kinematics(chain, q0, work)
+    p0, r0 = _tool_pose(chain, work)
+    scale = max(np.max(np.abs(qdot0)), 1e-300)
+    slipping = np.abs(qdot0) > 1e-12 * scale
+    signs = np.sign(qdot0)
+    qdot = qdot0 * slipping
     dq = np.zeros(n)
-    nonlinear = np.any(dh != 0.0) or np.any(gamma != 0.0)
     t = 0.0
     distance = 0.0
     angle = 0.0
-    events = 0
-    for _ in range(max_steps):
-        h, c = _dynamics(h0, dh, gamma, dq, qdot)
-        acc, slipping, signs, ok = _phase(h, c, tau, slipping, signs)
+    for _ in range(4 * n + 4):
+        slipping, signs, ok = _phase(h, c, tau, none, none, rigid, slipping, signs, -1)
         if not ok:
-            return distance, angle, t, events, False, dq
+            return math.nan, math.nan, math.nan
         if not np.any(slipping):
-            return distance, angle, t, events, True, dq
-        dt, k = _next_event(qdot, acc, slipping, signs, dt_max)
-        if nonlinear:
-            # midpoint: the accelerations at the middle of the step, same stick-slip set
-            half = 0.5 * dt
-            h, c = _dynamics(h0, dh, gamma,
-                             dq + qdot * half + (0.5 * half * half) * acc,
-                             qdot + acc * half)
-            acc = _slipping_accelerations(h, c, tau, slipping, signs)
-            dt, k = _next_event(qdot, acc, slipping, signs, dt_max)
-        if not math.isfinite(dt):
-            return distance, angle, t, events, False, dq
-        # the largest excursion: at the middle or the end of the step
-        for frac in (0.5, 1.0):
-            step = frac * dt
-            moved = dq + qdot * step + (0.5 * step * step) * acc
-            motion = np.zeros(6)
-            for r in range(6):
-                for i in range(n):
-                    motion[r] += jac[r, i] * moved[i]
-            distance = max(distance, math.sqrt(motion[0] ** 2 + motion[1] ** 2 + motion[2] ** 2))
-            angle = max(angle, math.sqrt(motion[3] ** 2 + motion[4] ** 2 + motion[5] ** 2))
-        dq = dq + qdot * dt + (0.5 * dt * dt) * acc
-        qdot = qdot + acc * dt
-        t += dt
-        if k >= 0:
-            qdot[k] = 0.0
-            slipping[k] = False
-            events += 1
+            return distance, angle, t
+        torque, free = _torques(tau, none, none, rigid, slipping, signs)
+        acc, _ = _accelerations(h, c, torque, free)
+        best = math.inf
+        k = -1
         for i in range(n):
-            # joints that reached zero at the same time, or overshot it, stop too
-            if slipping[i] and (abs(qdot[i]) <= eps or qdot[i] * signs[i] < 0.0):
+            if slipping[i] and acc[i] * signs[i] < 0.0:
+                dt = -qdot[i] / acc[i]
+                if dt < best:
+                    best, k = dt, i
+        if k < 0:
+            return math.nan, math.nan, math.nan
+        for frac in (0.5, 1.0):
+            step = frac * best
+            d, a = _excursion(chain, work, q0 + dq + qdot * step + 0.5 * step * step * acc,
+                              p0, r0)
+            distance = max(distance, d)
+            angle = max(angle, a)
+        dq = dq + qdot * best + 0.5 * best * best * acc
+        qdot = qdot + acc * best
+        t += best
+        for i in range(n):
+            if slipping[i] and (i == k or qdot[i] * signs[i] <= 1e-12 * scale):
                 qdot[i] = 0.0
                 slipping[i] = False
-                events += 1
-    return distance, angle, t, events, False, dq
-
-
-@numba.njit(cache=True)
-def _next_event(qdot, acc, slipping, signs, dt_max):
-    """Return the step to the next slipping joint's zero rate (or ``dt_max``) and that joint."""
-    best = math.inf
-    k = -1
-    for i in range(qdot.shape[0]):
-        if slipping[i] and acc[i] * signs[i] < 0.0:
-            t = -qdot[i] / acc[i]
-            if t < best:
-                best = t
-                k = i
-    if best > dt_max:
-        return dt_max, -1
-    return best, k
+    return math.nan, math.nan, math.nan

@@ -2,7 +2,7 @@
 Compile the numba kernels ahead of use: ``python -m rms_rate_governor.warm``.
 
 The kernels are compiled on first call (about 6 s for the paper's estimator and 14 s for
-``rigid_stop`` on a 2-core machine) and cached next to the installed package, or in numba's
+``braked_stop`` on a 2-core machine) and cached next to the installed package, or in numba's
 user cache when that is read-only. The Makefile runs this after every install so that no node
 pays the compile time. A node with a cold cache compiles them before it subscribes (it then
 starts up to 20 s late); either way its first command is governed at full speed.
@@ -19,7 +19,7 @@ from .resources import data_path
 def main() -> int:
     """Warm one governor of each estimator and mode."""
     start = time.perf_counter()
-    for estimator in ('paper', 'rigid_stop'):
+    for estimator in ('paper', 'braked_stop'):
         for mode in ('full_deflection', 'proportional', 'clip'):
             values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
             values.update(estimator=estimator, mode=mode)

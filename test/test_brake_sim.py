@@ -1,4 +1,4 @@
-"""The braking simulator: model, frame F, Coulomb accuracy, bisection, stress options."""
+"""The braking simulator: model, frame F, Coulomb accuracy, bisection, stress options, CLI."""
 
 import json
 import math
@@ -11,7 +11,9 @@ import pytest
 
 from rms_rate_governor.brake_sim import BrakeSim, SimOptions
 from rms_rate_governor.governor import urdf_text
-from rms_rate_governor.sim_cli import paper_cases, run_case, summarize
+from rms_rate_governor.params import build_config
+from rms_rate_governor.sim_cli import _sim, campaign_cases, draw_true_parameters, \
+    paper_cases, parser, random_cases, run_case, summarize, with_true_parameters
 
 FT = 0.3048
 X = np.array([1.0, 0, 0, 0, 0, 0])
@@ -112,7 +114,7 @@ def test_stiff_compliance_approaches_rigid(governor, sim):
 def test_paper_matrix_subset():
     # 32K, configuration 1, x and z: measured 0.734 ft (efficiency 0.606) and 1.967 ft
     # (0.992); the paper measured 0.990 and 2.365 ft (MIRRORS).
-    cases = [c for c in paper_cases(SimOptions())
+    cases = [c for c in paper_cases(SimOptions(), overrides={'estimator': 'paper'})
              if c['payload'] == '32k' and c['config'] == 1 and c['axis'] in ('x', 'z')]
     runs = [run_case(c) for c in cases]
     by_axis = {r['axis']: r for r in runs}
@@ -141,3 +143,96 @@ def test_cli_json_interface():
         assert run['axis'] == 'combined'
         assert run['kind'] in ('translation', 'rotation', 'combined')
         assert 0.0 <= run['payload_kg'] <= 120000.0
+
+
+def test_exact_friction_solve_brings_a_creeping_run_to_rest():
+    # random-11 of `random --n 200 --seed 1` at the paper estimator's speed: with MuJoCo's
+    # default tolerances (relative to the base's 2.7e7 kg m^2 mean inertia) the solver stopped
+    # with the joints creeping at up to 9.2e-6 rad/s for the whole 120 s, on brake torques of
+    # 1e-7 of the brakes'. Solved exactly it rests at 4.9 s, at the travel of the converged
+    # no-slip reference (1000 Gauss-Seidel passes): 0.019230 m.
+    case = random_cases(12, 1, SimOptions(), False)[11]
+    q, twist = case['q'], 0.024653828152386776 * np.asarray(case['direction'])
+    old = _sim(case['values'], SimOptions(friction_impedance=None, solver_tolerance=1e-8,
+                                          noslip_iterations=10, max_time=20.0)).run(q, twist)
+    assert not old.stopped and old.stop_time == pytest.approx(20.0)
+    new = _sim(case['values'], SimOptions()).run(q, twist)
+    assert new.stopped and new.stop_time < 10.0
+    assert new.travel == pytest.approx(0.019230, rel=1e-3)
+
+
+def test_true_parameter_draw_is_seeded_per_run_and_inside_the_box():
+    values = paper_cases(SimOptions(), False)[0]['values']
+    nominal = build_config(values).brake_torques
+    mass = values['payload_mass']
+    forward = [draw_true_parameters(values, 7, k, 0.2, 0.1) for k in range(6)]
+    backward = [draw_true_parameters(values, 7, k, 0.2, 0.1) for k in reversed(range(6))]
+    assert forward == backward[::-1]
+    assert forward[3] != draw_true_parameters(values, 8, 3, 0.2, 0.1)
+    assert len({tuple(d['brake_torques']) for d in forward}) == 6
+    for drawn in forward:
+        factors = np.asarray(drawn['brake_torques']) / nominal
+        assert np.all(factors >= 0.8) and np.all(factors <= 1.2)
+        factor = drawn['payload_mass'] / mass
+        assert 0.9 <= factor <= 1.1
+        np.testing.assert_allclose(drawn['payload_inertia'],
+                                   factor * np.asarray(values['payload_inertia']))
+        assert drawn['payload_com'] == values['payload_com']
+    # the case list: run k draws (seed, k) whatever runs before it
+    cases = with_true_parameters(paper_cases(SimOptions(), False)[:6], 7, 0.2, 0.1)
+    assert [c['sim_values'] for c in cases] == forward
+    exact = draw_true_parameters(values, 7, 0, 0.0, 0.0)
+    assert exact['brake_torques'] == nominal.tolist() and exact['payload_mass'] == mass
+
+
+def test_a_drawn_run_simulates_the_drawn_parameters():
+    args = parser().parse_args(['paper-matrix', '--no-true-max', '--brake-tolerance', '0.3',
+                                '--payload-mass-tolerance', '0.2', '--seed', '5'])
+    cases, overrides = campaign_cases(args)
+    assert overrides['brake_torque_tolerance'] == [0.3]
+    assert overrides['payload_mass_tolerance'] == 0.2
+    case = cases[0]
+    # the estimator: nominal parameters and the tolerances
+    assert case['values']['brake_torque_tolerance'] == [0.3]
+    assert case['values']['payload_mass_tolerance'] == 0.2
+    nominal = build_config(case['values'])
+    assert np.all(np.abs(case['sim_values']['brake_torques'] / nominal.brake_torques - 1.0)
+                  <= 0.3)
+    assert not np.allclose(case['sim_values']['brake_torques'], nominal.brake_torques)
+    # the simulator: the drawn ones, in its MuJoCo model
+    sim = _sim(case['sim_values'], SimOptions(**case['options']))
+    np.testing.assert_allclose(sim.model.dof_frictionloss[sim.arm_dofs],
+                               case['sim_values']['brake_torques'], rtol=1e-12)
+    assert sim.model.body_mass[sim.model.body('rms_payload').id] == pytest.approx(
+        case['sim_values']['payload_mass'], rel=1e-12)
+    run = run_case(case)
+    assert run['true_brake_torques'] == pytest.approx(case['sim_values']['brake_torques'])
+    assert run['true_payload_mass'] == pytest.approx(case['sim_values']['payload_mass'])
+    assert run['payload_kg'] != pytest.approx(run['true_payload_mass'])
+
+
+def test_compliance_sets_the_estimators_joint_stiffness():
+    for command in (['paper-matrix'], ['random', '--n', '2']):
+        args = parser().parse_args(command + ['--no-true-max', '--compliance', '1e6'])
+        cases, overrides = campaign_cases(args)
+        assert overrides['joint_stiffness'] == [1e6]
+        for case in cases:
+            assert case['values']['joint_stiffness'] == [1e6]
+            assert case['options']['compliance'] == 1e6
+    cases, overrides = campaign_cases(parser().parse_args(['paper-matrix', '--no-true-max']))
+    assert 'joint_stiffness' not in overrides
+    assert 'joint_stiffness' not in cases[0]['values']
+
+
+def test_a_run_not_at_rest_is_never_within():
+    def run(ratio, stopped, allowed=0.1, stop_found=True, true_max=None):
+        return {'ratio': ratio, 'stopped': stopped, 'allowed': allowed, 'old': None,
+                'efficiency': None, 'true_max': true_max, 'stop_found': stop_found}
+    runs = [run(0.5, True), run(0.5, False), run(1.003, True), run(1.003, False),
+            run(0.0, True, allowed=0.0, true_max=0.2),
+            run(0.0, True, allowed=0.0, stop_found=False)]
+    summary = summarize(runs)
+    assert summary['within_limits'] == pytest.approx(3 / 6)
+    assert summary['within_limits_with_precision'] == pytest.approx(4 / 6)
+    assert summary['not_stopped'] == 2
+    assert summary['zero_allowed'] == 2 and summary['zero_allowed_stopping'] == 1

@@ -102,7 +102,7 @@ assert after == before, {n: (before.get(n), c) for n, c in after.items() if befo
 """
 
 
-@pytest.mark.parametrize('estimator', ['paper', 'rigid_stop'])
+@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
 def test_after_warm_no_command_meets_a_kernel_still_on_disk(estimator):
     # numba loads a kernel from its cache on its first call, tens of ms: a stall of the command
     # that meets it. In a fresh process, after Governor.warm, commands of every kind (governed,

@@ -18,7 +18,9 @@ def test_every_parameter_has_description_unit_and_range():
         if spec.kind == 'double' and spec.name not in ('full_deflection_threshold',
                                                        'singularity_damping',
                                                        'direction_tolerance',
-                                                       'speed_margin'):
+                                                       'speed_margin',
+                                                       'payload_mass_tolerance',
+                                                       'base_mass_tolerance'):
             assert spec.unit, spec.name
         if spec.kind == 'double':
             assert spec.lower is not None and spec.upper is not None, spec.name

@@ -1,0 +1,439 @@
+"""
+The ``braked_stop`` estimator: the largest speed whose braked stop stays within the limits.
+
+The base, the arm's links and the payload form a free-floating multibody with no external
+forces, at zero total momentum (the paper's frame F). From the stop decision the chain coasts
+with zero joint torque for ``brake_delay``; then every brake acts: Coulomb stick and slip on a
+rigid joint, or, with ``joint_stiffness``, on the brake side of a torsional spring to the link.
+:mod:`stop_kernel` integrates the full nonlinear dynamics of that (see there) and measures the
+tool's largest travel and rotation relative to the base, with the exact kinematics.
+
+The allowed speed along a commanded direction is found by iterating on the integrated stop
+itself. The stop that vouches for it is integrated twice, with the step ``dt`` and ``2 dt``: the
+travel counted is the finer one plus the difference of the two, which bounds the finer one's
+error (see :meth:`BrakedStop.vouch`). So the allowed speed carries its own numerical error
+bound, and no ``speed_margin`` is needed for it.
+
+Declared tolerances (``brake_torque_tolerance``, ``payload_mass_tolerance``,
+``payload_com_tolerance``, ``base_mass_tolerance``) are taken at the corner of their box that
+stops worst: the weakest brakes, the heaviest payload and base (the stop's kinetic energy at a
+given tool speed grows with each mass), and, of the eight payload-CoM corners, the one with the
+most kinetic energy at the commanded joint rates. ``test_braked_stop.py`` samples the box to
+show that no other parameter set inside it stops longer.
+"""
+
+from collections import namedtuple
+from dataclasses import dataclass
+import math
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+import pinocchio as pin
+
+from . import stop_kernel
+from .mass import MassProperties
+from .model import ArmModel, ModelError
+
+# The chain's structure for the kernels: bodies 0 (the base) to N, each after the first moved by
+# one joint. ``joint[i]`` is the joint_names index of body i's joint (-1 for the base);
+# ``place_rot``/``place_pos`` its joint frame in the parent body's; ``axis`` in its own frame.
+Chain = namedtuple('Chain', ('parent', 'joint', 'place_rot', 'place_pos', 'axis', 'prismatic',
+                             'tool_body', 'tool_rot', 'tool_pos'))
+# Mass properties of each body in its joint frame: mass [kg], first moment m c [kg m], and the
+# rotational inertia about the joint frame's origin [kg m^2].
+Bodies = namedtuple('Bodies', ('mass', 'moment', 'inertia'))
+
+# the relative local error allowed per step of the integration
+TOLERANCE = 1e-6
+# most steps of one stop
+MAX_STEPS = 20000
+# a stop is given up once its travel is this many times the limit
+GIVE_UP = 4.0
+# the iteration on the speed: aim this far below the limit, accept within this band, most runs
+_AIM = 0.998
+_BAND = 0.012
+_MAX_RUNS = 8
+_AXES = {'X': 0, 'Y': 1, 'Z': 2}
+
+
+def _origin_form(mass: float, com: np.ndarray, inertia_com: np.ndarray):
+    """Return ``(m, m c, I about the origin)`` of a body from its CoM and inertia about it."""
+    com = np.asarray(com, dtype=float)
+    shift = np.dot(com, com) * np.eye(3) - np.outer(com, com)
+    about = np.asarray(inertia_com, dtype=float) + mass * shift
+    return float(mass), mass * com, about
+
+
+def _placed(mass: MassProperties, placement: pin.SE3, mass_factor: float = 1.0,
+            com_shift=(0.0, 0.0, 0.0)):
+    """Return the origin form of a body given in a frame placed at ``placement`` of a joint."""
+    com = placement.act(np.asarray(mass.com, dtype=float) + np.asarray(com_shift, dtype=float))
+    rot = placement.rotation
+    return _origin_form(mass_factor * mass.mass, com, rot @ (mass_factor * mass.inertia) @ rot.T)
+
+
+def _axis(joint) -> Tuple[np.ndarray, bool]:
+    """Return a one-dof joint's unit axis in its frame and whether it is prismatic."""
+    name = joint.shortname()
+    for kind, prismatic in (('Revolute', False), ('Prismatic', True)):
+        if f'{kind}Unaligned' in name or f'{kind}UnboundedUnaligned' in name:
+            return np.array(joint.extract().axis, dtype=float), prismatic
+    tail = name.replace('JointModel', '')
+    for prefix, prismatic in (('RUB', False), ('R', False), ('P', True)):
+        if tail.startswith(prefix) and tail[len(prefix):] in _AXES:
+            axis = np.zeros(3)
+            axis[_AXES[tail[len(prefix):]]] = 1.0
+            return axis, prismatic
+    raise ModelError(f'braked_stop cannot integrate joints of type {name}')
+
+
+@dataclass(frozen=True)
+class Stop:
+    """
+    One integrated stop (the finer of the two runs that vouch for a speed).
+
+    :param distance: largest tool travel relative to the base, error bound included [m]
+    :param angle: largest tool rotation relative to the base, error bound included [rad]
+    :param time: from the stop decision until every brake held [s]
+    :param events: stick/slip events
+    :param stopped: False when no stop was found within the step budget
+    :param distance_error: the error bound in ``distance`` [m]
+    :param angle_error: the error bound in ``angle`` [rad]
+    :param too_fast: True when it was given up beyond the limits (too fast, so no stop needed)
+    """
+
+    distance: float
+    angle: float
+    time: float
+    events: int
+    stopped: bool
+    distance_error: float = 0.0
+    angle_error: float = 0.0
+    too_fast: bool = False
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """
+    One parameter set of the declared tolerance box.
+
+    :param label: how /diagnostics names it
+    :param torques: brake slip torques [N m]
+    :param bodies: the chain's mass properties
+    """
+
+    label: str
+    torques: np.ndarray
+    bodies: Bodies
+
+
+@dataclass(frozen=True)
+class SafeScale:
+    """
+    The allowed scale of a direction's unit joint rates, and the stop that vouches for it.
+
+    :param scale: the largest scale found whose stop stays within both limits (0: none)
+    :param stop: that stop (or the last one tried when none was found)
+    :param binding: the parameter set whose stop bound the scale
+    :param runs: integrated stops it took
+    :param reason: why nothing is allowed, when ``scale`` is 0
+    """
+
+    scale: float
+    stop: Optional[Stop]
+    binding: str
+    runs: int
+    reason: str = ''
+
+
+class FloatingChain:
+    """
+    The free-floating base + arm + payload, for the kernels of :mod:`stop_kernel`.
+
+    :param urdf_xml: the arm's URDF (the base frame must be its root link)
+    :param arm: the governor's fixed-base model (for the joint order and locked joints)
+    """
+
+    def __init__(self, urdf_xml: str, arm: ArmModel):
+        full = pin.buildModelFromXML(urdf_xml, pin.JointModelFreeFlyer())
+        names = list(arm.joint_names)
+        locked = [full.getJointId(n) for n in list(full.names)[2:] if n not in names]
+        model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
+        base_frame = model.frames[model.getFrameId(arm.model.frames[arm.base_id].name)]
+        if base_frame.parentJoint != 1:
+            raise ModelError('braked_stop needs the base frame to be the URDF root link')
+        tool = model.frames[model.getFrameId(arm.model.frames[arm.tool_id].name)]
+        nb = model.njoints - 1
+        parent = np.array([-1] + [model.parents[j] - 1 for j in range(2, model.njoints)])
+        order = {n: k for k, n in enumerate(names)}
+        joint = np.array([-1] + [order[model.names[j]] for j in range(2, model.njoints)])
+        place_rot = np.zeros((nb, 3, 3))
+        place_pos = np.zeros((nb, 3))
+        axis = np.zeros((nb, 3))
+        prismatic = np.zeros(nb, dtype=bool)
+        place_rot[0] = np.eye(3)
+        for j in range(2, model.njoints):
+            place_rot[j - 1] = model.jointPlacements[j].rotation
+            place_pos[j - 1] = model.jointPlacements[j].translation
+            axis[j - 1], prismatic[j - 1] = _axis(model.joints[j])
+        self.chain = Chain(parent.astype(np.int64), joint.astype(np.int64), place_rot,
+                           place_pos, axis, prismatic, int(tool.parentJoint - 1),
+                           np.array(tool.placement.rotation), np.array(tool.placement.translation))
+        self.model = model
+        self.base_placement = base_frame.placement
+        self.tool_placement = tool.placement
+        self.tool_body = int(tool.parentJoint - 1)
+        # the URDF's own masses, each in its joint frame (the root link's in the base body's)
+        self._mass = np.zeros(nb)
+        self._moment = np.zeros((nb, 3))
+        self._inertia = np.zeros((nb, 3, 3))
+        for j in range(1, model.njoints):
+            inertia = model.inertias[j]
+            m, h, about = _origin_form(inertia.mass, inertia.lever, inertia.inertia)
+            self._mass[j - 1], self._moment[j - 1], self._inertia[j - 1] = m, h, about
+
+    def bodies(self, base: MassProperties, payload: MassProperties, base_factor: float = 1.0,
+               payload_factor: float = 1.0, com_shift=(0.0, 0.0, 0.0)) -> Bodies:
+        """
+        Return the chain's mass properties with the base and the payload added.
+
+        :param base: the base body's mass properties (base frame)
+        :param payload: the payload's (tool frame)
+        :param base_factor: factor on the base's mass and inertia
+        :param payload_factor: factor on the payload's mass and inertia
+        :param com_shift: shift of the payload's CoM, tool frame [m]
+        """
+        mass, moment, inertia = self._mass.copy(), self._moment.copy(), self._inertia.copy()
+        for body, added in ((0, _placed(base, self.base_placement, base_factor)),
+                            (self.tool_body, _placed(payload, self.tool_placement,
+                                                     payload_factor, com_shift))):
+            mass[body] += added[0]
+            moment[body] += added[1]
+            inertia[body] += added[2]
+        return Bodies(mass, moment, inertia)
+
+    def dynamics(self, bodies: Bodies, q: Sequence[float], qdot: Sequence[float]):
+        """Return ``H`` [kg m^2] and the velocity-product torques ``c`` [N m] at ``q, qdot``."""
+        return stop_kernel.reduced_dynamics(self.chain, bodies, np.asarray(q, dtype=float),
+                                            np.asarray(qdot, dtype=float))
+
+    def tool_pose(self, q: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the tool's position [m] and rotation relative to the base body."""
+        return stop_kernel.tool_pose(self.chain, np.asarray(q, dtype=float))
+
+
+def parameter_sets(chain: FloatingChain, config, qdot: np.ndarray, q: np.ndarray
+                   ) -> List[ParameterSet]:
+    """
+    Return the parameter sets whose stops vouch for a speed: the worst corner of the box.
+
+    With no tolerance declared that is the nominal set.
+
+    :param config: the governor's configuration
+    :param qdot: the direction's joint rates (for the payload-CoM corner)
+    :param q: the configuration
+    """
+    tau = np.asarray(config.brake_torques, dtype=float)
+    low = tau * (1.0 - np.asarray(config.brake_tolerance, dtype=float))
+    base_f = 1.0 + config.base_mass_tolerance
+    payload_f = 1.0 + config.payload_mass_tolerance
+    com_tol = config.payload_com_tolerance
+    parts = []
+    if np.any(config.brake_tolerance > 0.0):
+        parts.append('brakes -' + '/'.join(f'{100 * t:g}' for t in
+                                           sorted(set(config.brake_tolerance.tolist()))) + ' %')
+    if config.payload_mass_tolerance > 0.0:
+        parts.append(f'payload mass +{100 * config.payload_mass_tolerance:g} %')
+    if config.base_mass_tolerance > 0.0:
+        parts.append(f'base mass +{100 * config.base_mass_tolerance:g} %')
+    shift = np.zeros(3)
+    if com_tol > 0.0:
+        best = -math.inf
+        for corner in np.array(np.meshgrid(*[(-com_tol, com_tol)] * 3)).T.reshape(-1, 3):
+            bodies = chain.bodies(config.base, config.payload, base_f, payload_f, corner)
+            h, _ = chain.dynamics(bodies, q, np.zeros_like(q))
+            energy = float(qdot @ h @ qdot)
+            if energy > best:
+                best, shift = energy, corner
+        parts.append('payload CoM ' + ', '.join(f'{s:+g}' for s in shift) + ' m')
+    bodies = chain.bodies(config.base, config.payload, base_f, payload_f, shift)
+    return [ParameterSet('; '.join(parts) if parts else 'nominal', low, bodies)]
+
+
+def _ratio(stop: Stop, distance_limit: float, angle_limit: float) -> float:
+    return max(stop.distance / distance_limit, stop.angle / angle_limit)
+
+
+class BrakedStop:
+    """
+    The estimator: integrated stops of one chain, and the iteration on the speed.
+
+    :param chain: the free-floating chain
+    """
+
+    def __init__(self, chain: FloatingChain):
+        self.chain = chain
+        self._sets_for = None
+        self._sets = None
+
+    def parameter_sets(self, config, qdot: np.ndarray, q: np.ndarray) -> List[ParameterSet]:
+        """Return :func:`parameter_sets`, kept while the configuration and its box are fixed."""
+        if config.payload_com_tolerance > 0.0:
+            return parameter_sets(self.chain, config, qdot, q)
+        if self._sets_for is not config:
+            self._sets, self._sets_for = parameter_sets(self.chain, config, qdot, q), config
+        return self._sets
+
+    def run(self, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
+            delay: float, time_scale: float, limits: Tuple[float, float] = (math.inf, math.inf),
+            coarseness: float = 1.0) -> Stop:
+        """
+        Integrate one stop (no error bound).
+
+        :param time_scale: the stop's expected length [s]
+        :param limits: travel and rotation [m, rad]; the run gives up at :data:`GIVE_UP` times
+            either, as too fast
+        :param coarseness: factor on every limit of the steps; the local error tolerance is
+            :data:`TOLERANCE` times its fifth power
+        """
+        distance, angle, time, events, status, _ = stop_kernel.braked_stop(
+            self.chain.chain, pset.bodies, q, qdot, pset.torques, stiffness, delay, time_scale,
+            TOLERANCE * coarseness ** 5, coarseness, MAX_STEPS, GIVE_UP * limits[0],
+            GIVE_UP * limits[1])
+        too_fast = status == stop_kernel.TOO_FAR or (
+            status != stop_kernel.STOPPED and max(distance / limits[0], angle / limits[1]) > 1.0)
+        return Stop(distance, angle, time, events, status == stop_kernel.STOPPED,
+                    too_fast=too_fast)
+
+    def vouch(self, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
+              delay: float, dt: float, limits: Tuple[float, float],
+              fine: Optional[Stop] = None) -> Stop:
+        """
+        Return the stop with its error bound added.
+
+        The bound is the difference to a run with every step limit doubled and its local
+        tolerance 32 times larger (so its steps are about twice as long).
+
+        For a method whose error is of order ``p`` in the step, the finer run's error is the
+        difference divided by ``2^p - 1``: the difference bounds it for any order from one up
+        (Dormand-Prince's fifth order gives a thirty-first of it; the maximum sampled between
+        steps, second order at worst, a third).
+        """
+        fine = fine or self.run(pset, q, qdot, stiffness, delay, dt, limits)
+        coarse = self.run(pset, q, qdot, stiffness, delay, dt, limits, 2.0)
+        if not (coarse.stopped and fine.stopped):
+            return Stop(fine.distance, fine.angle, fine.time, fine.events, False,
+                        too_fast=coarse.too_fast or fine.too_fast)
+        err_d = abs(coarse.distance - fine.distance)
+        err_a = abs(coarse.angle - fine.angle)
+        return Stop(fine.distance + err_d, fine.angle + err_a, fine.time, fine.events, True,
+                    err_d, err_a)
+
+    def safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray, v_norm: float,
+                   w_norm: float) -> SafeScale:
+        """
+        Return the largest scale of ``qdot_unit`` whose braked stop stays within both limits.
+
+        :param config: the governor's configuration (limits, brakes, delay, stiffness,
+            tolerances)
+        :param q: joint positions [rad]
+        :param qdot_unit: joint rates of the direction at unit scale [rad/s]
+        :param v_norm: tool speed at unit scale [m/s]
+        :param w_norm: tool rotation rate at unit scale [rad/s]
+        """
+        q = np.asarray(q, dtype=float)
+        qdot_unit = np.asarray(qdot_unit, dtype=float)
+        d_lim, a_lim = config.stop_distance, config.stop_angle
+        stiffness = np.asarray(config.stiffness, dtype=float)
+        delay = config.brake_delay
+        sets = self.parameter_sets(config, qdot_unit, q)
+        # first guess: the frozen-inertia stop, exact phase by phase, whose travel grows with the
+        # square of the speed; each run then gives the stop time per unit scale that sets the
+        # next run's step
+        guesses = []
+        t_unit = 0.0
+        for pset in sets:
+            distance, angle, time = stop_kernel.frozen_stop(self.chain.chain, pset.bodies, q,
+                                                            qdot_unit, pset.torques)
+            ratio = max(distance / d_lim, angle / a_lim)
+            if math.isfinite(ratio) and ratio > 0.0:
+                guesses.append(math.sqrt(_AIM / ratio))
+                t_unit = max(t_unit, time)
+        if not guesses:
+            return SafeScale(0.0, None, sets[0].label, 0,
+                             'braked_stop found no stop along the command (frozen inertia)')
+        scale = min(guesses)
+
+        def dt_for(s: float) -> float:
+            # the stop's expected length at scale s
+            return max(s * t_unit, 1e-9) + delay
+
+        def worst(s: float, dt: float, vouched: bool, coarse=None):
+            found = []
+            for k, pset in enumerate(sets):
+                qdot = s * qdot_unit
+                if vouched:
+                    stop = self.vouch(pset, q, qdot, stiffness, delay, dt, (d_lim, a_lim),
+                                      coarse[k] if coarse else None)
+                else:
+                    stop = self.run(pset, q, qdot, stiffness, delay, dt, (d_lim, a_lim))
+                found.append(stop)
+            ratios = [_ratio(st, d_lim, a_lim) if st.stopped else math.inf for st in found]
+            k = int(np.argmax([r if not st.too_fast else math.inf
+                               for r, st in zip(ratios, found)]))
+            return ratios[k], found, k
+
+        runs = 0
+        history = []
+        found = None
+        for _ in range(_MAX_RUNS):
+            dt = dt_for(scale)
+            ratio, found, _k = worst(scale, dt, False)
+            runs += len(sets)
+            if found[_k].too_fast:
+                # beyond the limits before it ended: at least GIVE_UP times too far
+                scale *= math.sqrt(_AIM / GIVE_UP)
+                continue
+            if not math.isfinite(ratio):
+                return SafeScale(0.0, found[_k], sets[_k].label, runs,
+                                 'braked_stop found no stop along the command')
+            if ratio <= 0.0:
+                return SafeScale(0.0, found[_k], sets[_k].label, runs,
+                                 'braked_stop predicts no motion along the command')
+            history.append((scale, ratio))
+            t_unit = max(max(st.time - delay, 0.0) for st in found) / scale or t_unit
+            if _AIM - _BAND <= ratio <= _AIM:
+                break
+            scale = _next_scale(history)
+        else:
+            # not converged: vouch for the last scale proposed
+            dt, found = dt_for(scale), None
+        # vouch: the finer integration plus the error bound must be inside
+        for _ in range(3):
+            ratio, stops, k = worst(scale, dt, True, found)
+            runs += len(sets)
+            if stops[k].too_fast:
+                ratio = GIVE_UP
+            elif not math.isfinite(ratio):
+                return SafeScale(0.0, stops[k], sets[k].label, runs,
+                                 'braked_stop found no stop along the command')
+            if ratio <= 1.0:
+                return SafeScale(scale, stops[k], sets[k].label, runs)
+            scale *= math.sqrt(_AIM / ratio)
+            dt = dt_for(scale)
+            found = None
+        return SafeScale(0.0, stops[k], sets[k].label, runs,
+                         f'braked_stop could not vouch for a speed (travel / limit {ratio:.4g} '
+                         'after the error bound)')
+
+
+def _next_scale(history: List[Tuple[float, float]]) -> float:
+    """Return the next scale to try: a secant on log(ratio) against log(scale)."""
+    s1, r1 = history[-1]
+    slope = 2.0
+    if len(history) >= 2:
+        s0, r0 = history[-2]
+        if s0 != s1 and r0 > 0.0 and r1 > 0.0 and r0 != r1:
+            slope = (math.log(r1) - math.log(r0)) / (math.log(s1) - math.log(s0))
+            slope = min(max(slope, 0.5), 4.0)
+    return s1 * math.exp((math.log(_AIM) - math.log(r1)) / slope)

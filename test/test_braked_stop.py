@@ -1,0 +1,214 @@
+"""braked_stop: the zero-momentum dynamics, the integrated stop, its error bound and tolerances."""
+
+import math
+
+from helpers import chain_urdf, CONFIG_1, CONFIG_2, srms_governor
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rms_rate_governor import sim_cli, stop_kernel
+from rms_rate_governor.brake_sim import BrakeSim, SimOptions
+from rms_rate_governor.braked_stop import BrakedStop, FloatingChain, parameter_sets
+from rms_rate_governor.governor import build_governor, urdf_text
+from rms_rate_governor.mass import MassProperties
+from rms_rate_governor.model import ArmModel
+from rms_rate_governor.params import build_config
+from rms_rate_governor.rate_limit import damped_pinv
+
+
+def _pinocchio_reduction(chain, governor, q, qdot):
+    """Return H and c of the zero-momentum chain from pinocchio's CRBA and RNEA."""
+    cfg = governor.config
+    model = pin.buildModelFromXML(urdf_text(cfg), pin.JointModelFreeFlyer())
+    base = model.frames[model.getFrameId(cfg.base_frame)].placement
+    tool = model.frames[model.getFrameId(cfg.tool_frame)]
+    for joint, mass, placement in ((1, cfg.base, base), (tool.parentJoint, cfg.payload,
+                                                         tool.placement)):
+        body = pin.Inertia(mass.mass, np.asarray(mass.com, dtype=float), mass.inertia)
+        model.inertias[joint] = model.inertias[joint] + placement.act(body)
+    data = model.createData()
+    idx = np.array([model.joints[model.getJointId(n)].idx_v for n in cfg.joint_names])
+    config = pin.neutral(model)
+    config[[model.joints[model.getJointId(n)].idx_q for n in cfg.joint_names]] = q
+    m = pin.crba(model, data, config)
+    m = np.triu(m) + np.triu(m, 1).T
+    v = np.zeros(model.nv)
+    v[idx] = qdot
+    v[:6] = -np.linalg.solve(m[:6, :6], m[:6, idx] @ qdot)
+    bias = pin.rnea(model, data, config, v, np.zeros(model.nv))
+    coupling = np.linalg.solve(m[:6, :6], m[:6][:, idx])
+    h = m[np.ix_(idx, idx)] - m[idx][:, :6] @ coupling
+    c = bias[idx] - m[idx][:, :6] @ np.linalg.solve(m[:6, :6], bias[:6])
+    return h, c
+
+
+def test_reduced_dynamics_equal_pinocchios_free_floating_chain():
+    governor = srms_governor()
+    chain = FloatingChain(urdf_text(governor.config), governor.arm)
+    bodies = chain.bodies(governor.config.base, governor.config.payload)
+    rng = np.random.default_rng(4)
+    for q in (CONFIG_1, CONFIG_2, rng.uniform(-2, 2, 6), rng.uniform(-2, 2, 6)):
+        qdot = rng.normal(size=6) * 0.01
+        h, c = chain.dynamics(bodies, q, qdot)
+        h_ref, c_ref = _pinocchio_reduction(chain, governor, q, qdot)
+        assert np.max(np.abs(h - h_ref)) <= 1e-12 * np.max(np.abs(h_ref))
+        assert np.max(np.abs(c - c_ref)) <= 1e-9 * np.max(np.abs(c_ref))
+        p, r = chain.tool_pose(q)
+        p_ref, r_ref = governor.arm.relative_pose(q)
+        assert np.max(np.abs(p - p_ref)) < 1e-12 and np.max(np.abs(r - r_ref)) < 1e-12
+
+
+def _one_joint(tau, inertia_payload):
+    """Return a one-joint arm on a base of 1e12 kg (fixed to 1e-12) with a payload inertia."""
+    urdf = chain_urdf([('revolute', '0 0 1', '0 0 0')])
+    arm = ArmModel(urdf, ['j0'], 'base', 'tool', 'base')
+    chain = FloatingChain(urdf, arm)
+    base = MassProperties.from_parameters('base', 1e12, [0.0, 0.0, 0.0],
+                                          [1e12, 0.0, 0.0, 1e12, 0.0, 1e12])
+    payload = MassProperties.from_parameters('payload', 1e-9, [0.0, 0.0, 0.0],
+                                             [3.0, 0.0, 0.0, 3.0, 0.0, inertia_payload])
+    return chain, chain.bodies(base, payload), np.array([tau])
+
+
+def test_one_joint_stops_as_by_hand():
+    # I qddot = -tau: stops after I w / tau, having turned I w^2 / (2 tau); I = 0.1 (link) + 4.9
+    chain, bodies, tau = _one_joint(20.0, 4.9)
+    rate = 0.3
+    distance, angle, time, events, status, _ = stop_kernel.braked_stop(
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1), 0.0, 1.0, 1e-8,
+        1.0, 10000, math.inf, math.inf)
+    assert status == stop_kernel.STOPPED and events == 1
+    assert time == pytest.approx(5.0 * rate / 20.0, rel=1e-9)
+    assert angle == pytest.approx(5.0 * rate ** 2 / 40.0, rel=1e-9)
+
+
+def test_brake_delay_coasts_then_stops():
+    chain, bodies, tau = _one_joint(20.0, 4.9)
+    rate, delay = 0.3, 0.5
+    _, angle, time, _, status, _ = stop_kernel.braked_stop(
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1), delay, 1.0, 1e-8,
+        1.0, 10000, math.inf, math.inf)
+    assert status == stop_kernel.STOPPED
+    assert time == pytest.approx(delay + 5.0 * rate / 20.0, rel=1e-9)
+    assert angle == pytest.approx(rate * delay + 5.0 * rate ** 2 / 40.0, rel=1e-9)
+
+
+def test_a_spring_winds_up_then_rings_within_its_energy():
+    # A spring k between brake and link: the link travels the rigid stop plus tau / (2 k) (the
+    # spring's energy at the slip torque, tau^2 / (2 k), comes out of the brake's work) and then
+    # swings about the brake side with amplitude tau / k.
+    chain, bodies, tau = _one_joint(20.0, 4.9)
+    k, rate = 2000.0, 0.3
+    rigid = 5.0 * rate ** 2 / 40.0
+    _, angle, time, _, status, _ = stop_kernel.braked_stop(
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.array([k]), 0.0, 1.0, 1e-9,
+        1.0, 200000, math.inf, math.inf)
+    assert status == stop_kernel.STOPPED
+    assert angle == pytest.approx(rigid + 20.0 / (2 * k), rel=1e-6)
+
+
+# The fixed subset of the simulator campaigns: the paper's hardest cases for the paper estimator
+# (configuration 2 yaw), and the random runs that put earlier estimators over their limits or
+# zeroed them (random-144, 181, 65 and 140), and two that exposed integration errors during
+# development (random-54, random-168). Within is strict: at rest and travel / limit <= 1.
+_RANDOM = (144, 181, 65, 140, 54, 168)
+
+
+@pytest.fixture(scope='module')
+def random_subset():
+    cases = sim_cli.random_cases(max(_RANDOM) + 1, 1, SimOptions(), False,
+                                 {'estimator': 'braked_stop'})
+    return [cases[i] for i in _RANDOM]
+
+
+def _run(case):
+    result = sim_cli.run_case(case)
+    return result['ratio'], result['stopped'], result['allowed']
+
+
+def test_random_subset_within_and_at_the_limit(random_subset):
+    for case in random_subset:
+        ratio, stopped, allowed = _run(case)
+        # the speed moves; the stop ends at rest within the limit, and near it (travel grows
+        # with the square of the speed: 0.98 of the travel is 0.99 of the speed)
+        assert allowed > 0.0 and stopped, case['config']
+        assert 0.98 <= ratio <= 1.0, (case['config'], ratio)
+
+
+@pytest.mark.parametrize('q, axis', [(CONFIG_1, 0), (CONFIG_2, 5), (CONFIG_2, 2)])
+def test_paper_cases_within_and_at_the_limit(q, axis):
+    governor = srms_governor(estimator='braked_stop')
+    sim = BrakeSim(governor.config, urdf_text(governor.config))
+    state = governor.arm.state(q)
+    direction = np.eye(6)[axis]
+    allowed = governor.allowed(state, damped_pinv(state.jacobian, 1e-6), direction)
+    assert allowed.reason == '' and allowed.estimate.bound_by == 'nominal'
+    ratio, result = sim.ratio(q, allowed.estimate.scale_limit * direction,
+                              governor.config.stop_distance, governor.config.stop_angle)
+    assert result.stopped and 0.98 <= ratio <= 1.0
+
+
+def test_brake_delay_in_the_simulator():
+    # 0.2 s of coast before the brakes: the allowed speed drops and the stop stays inside
+    governor = srms_governor(estimator='braked_stop', brake_delay=0.2)
+    plain = srms_governor(estimator='braked_stop')
+    sim = BrakeSim(governor.config, urdf_text(governor.config), SimOptions(brake_delay=0.2))
+    state = governor.arm.state(CONFIG_1)
+    jinv = damped_pinv(state.jacobian, 1e-6)
+    direction = np.eye(6)[0]
+    delayed = governor.allowed(state, jinv, direction).estimate.scale_limit
+    assert delayed < plain.allowed(state, jinv, direction).estimate.scale_limit
+    ratio, result = sim.ratio(CONFIG_1, delayed * direction, 0.6096, math.radians(10.0))
+    assert result.stopped and 0.98 <= ratio <= 1.0
+
+
+def test_the_error_bound_is_carried_into_the_stop():
+    governor = srms_governor(estimator='braked_stop')
+    state = governor.arm.state(CONFIG_2)
+    found = governor.allowed(state, damped_pinv(state.jacobian, 1e-6), np.eye(6)[1]).estimate
+    stop = found.stop
+    # the vouched travel is the finer run's plus the difference to the coarser run
+    assert stop.stopped and stop.distance_error > 0.0
+    assert stop.distance <= governor.config.stop_distance
+    assert stop.angle <= governor.config.stop_angle
+
+
+def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corner():
+    # At the speed the worst corner allows, random parameter sets inside the declared box stop
+    # within the limit, by the same integration (the corner is the weakest brakes and heaviest
+    # bodies, and the payload-CoM corner of most kinetic energy).
+    tol = {'brake_torque_tolerance': [0.1], 'payload_mass_tolerance': 0.05,
+           'base_mass_tolerance': 0.05, 'payload_com_tolerance': 0.2}
+    governor = srms_governor(estimator='braked_stop', **tol)
+    cfg = governor.config
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    rng = np.random.default_rng(7)
+    for q, axis in ((CONFIG_1, 0), (CONFIG_2, 1)):
+        state = governor.arm.state(q)
+        qdot = damped_pinv(state.jacobian, 1e-6) @ np.eye(6)[axis]
+        moved = state.jacobian @ qdot
+        found = stopper.safe_scale(cfg, q, qdot, float(np.linalg.norm(moved[:3])),
+                                   float(np.linalg.norm(moved[3:])))
+        assert found.scale > 0.0 and found.binding.startswith('brakes -10 %')
+        worst = parameter_sets(stopper.chain, cfg, qdot, q)[0]
+        for _ in range(12):
+            bodies = stopper.chain.bodies(cfg.base, cfg.payload,
+                                          1.0 + rng.uniform(-0.05, 0.05),
+                                          1.0 + rng.uniform(-0.05, 0.05),
+                                          rng.uniform(-0.2, 0.2, 3))
+            torques = cfg.brake_torques * (1.0 + rng.uniform(-0.1, 0.1, 6))
+            sample = type(worst)('sample', torques, bodies)
+            stop = stopper.run(sample, q, found.scale * qdot, cfg.stiffness, 0.0, 30.0)
+            assert stop.stopped
+            assert stop.distance <= cfg.stop_distance and stop.angle <= cfg.stop_angle
+
+
+def test_tolerances_are_validated():
+    with pytest.raises(Exception, match='brake_torque_tolerance has 2 values'):
+        build_config({'brake_torque_tolerance': [0.1, 0.2]})
+    with pytest.raises(Exception, match='payload_mass_tolerance'):
+        build_config({'payload_mass_tolerance': 1.5})
+    cfg = build_config({'joint_stiffness': [1e5]})
+    assert list(cfg.stiffness) == [1e5] * 6
+    assert build_governor(cfg).config.estimator == 'paper'
