@@ -11,10 +11,26 @@ inertia and left some stops creeping for ever).
 
 The initial state is the paper's frame F: the tool's twist relative to the base equals the
 command and the total momentum is zero (the base velocity is solved from the mass matrix). The
-brakes act from t = 0 (or after ``brake_delay``) and the run ends when every joint rate has
+brakes act from t = 0 (or after ``brake_delay``). A rigid run ends when every joint rate has
 stayed below ``stop_rate``. Travel is measured as the paper did: the Euclidean distance of the
 tool origin, relative to the base, from where it was at t = 0, and the eigen-angle of the
-tool's attitude change relative to the base (both the largest over the run).
+tool's attitude change relative to the base (both the largest over the whole run).
+
+With ``compliance`` the run ends on a held-brake test instead. A brake holds when its dry
+friction force is strictly inside its bound (below ``frictionloss``; a slipping brake's force
+sits on the bound). The brake-side rates cannot be the test: MuJoCo's friction is regularized
+(``friction_impedance`` d leaves 1e-4), so a held brake under a spring torque ``f`` creeps at
+``(1 - d) timeconst f / (2 armature)`` (``timeconst`` MuJoCo's 0.02 s): 1e-7 rad/s per N m,
+as measured. A spring still holding some hundred N m keeps its rotor at 1e-5 rad/s, and the
+springs hold that for ever: the slowest modes ring with a damping ratio below 1e-3, and nothing
+else dissipates. That ringing is physics, not a failure to stop, as long as every brake holds.
+So the run ends once every brake has held for one period of the slowest spring mode with the
+brakes held (from the mass matrix when the hold begins; at least ``compliance_hold``), the
+window ``braked_stop`` also integrates after its last brake holds, and the travel counts the
+ringing of that window. A brake that slips again inside it starts the window again: an
+undamped link swinging about a held brake reaches its windup torque again at the far extreme,
+so a spring wound near its slip torque slips a little at each extreme until the ringing has
+lost enough energy.
 
 Nothing here uses the governor's estimator; only the speed under test comes from the governor.
 """
@@ -48,21 +64,27 @@ class SimOptions:
         solve; 0: none, as the hard friction needs none
     :param noslip_tolerance: MuJoCo's ``opt.noslip_tolerance`` (relative, like
         ``solver_tolerance``)
-    :param stop_rate: the run ends when every joint rate is below this [rad/s] ...
+    :param stop_rate: a rigid run ends when every joint rate is below this [rad/s] ...
     :param stop_hold: ... for this long [s]. Rigid runs are checked every 10 steps (the
         largest travel is reached at rest, where sampling loses nothing); runs with compliance
         or a delay every step.
-    :param max_time: longest run [s]
+    :param max_time: longest run [s]; a compliant run whose brakes all hold at ``max_time``
+        finishes its hold window (at most one slowest spring period more)
     :param brake_delay: brakes engage this long after t = 0 [s]
     :param compliance: torsional stiffness between each brake and its link [N m/rad]; None:
         rigid. The brake side gets ``armature`` inertia, the spring a damping of
         ``compliance * compliance_damping_time``. The run then ends when every brake has held
-        for ``compliance_hold``, since the links may go on swinging on their springs; the
-        travel is the largest excursion until then.
+        (its friction inside its bound, see the module) for one period of the slowest spring
+        mode, and at least ``compliance_hold``: the links go on ringing on their springs, and
+        the travel is the largest excursion until then, the ringing included.
     :param armature: rotor-side inertia of each joint with compliance [kg m^2]; the time step
         is cut to ``0.2 sqrt(armature / compliance)`` if that is smaller
-    :param compliance_damping_time: stiffness-proportional damping of the springs [s]
-    :param compliance_hold: how long every brake must hold to end a compliant run [s]
+    :param compliance_damping_time: stiffness-proportional damping of the springs [s]; the
+        default 0.005 s gives a mode of angular frequency ``omega`` the damping ratio
+        ``omega * compliance_damping_time / 2``: 6e-4 for the slowest at 1e5 N m/rad
+    :param compliance_hold: the shortest time every brake must hold to end a compliant run
+        [s]; the slowest spring period is used when it is longer (26 to 68 s for the paper's
+        cases at 1e5 N m/rad, 2.6 to 6.8 s at 1e7, at their start configurations)
     """
 
     timestep: float = 1e-3
@@ -77,7 +99,7 @@ class SimOptions:
     compliance: Optional[float] = None
     armature: float = 10.0
     compliance_damping_time: float = 0.005
-    compliance_hold: float = 10.0
+    compliance_hold: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -89,9 +111,14 @@ class SimResult:
     :param angle: largest eigen-angle of the tool's attitude change relative to the base [rad]
     :param final_travel: the same at the end [m]
     :param final_angle: the same at the end [rad]
-    :param stop_time: when the joints came to rest [s]
+    :param stop_time: when the run ended [s]: rigid, ``stop_hold`` after the joints came to
+        rest; compliant, one hold window after every brake held
     :param momentum: |total linear momentum| at t = 0 [kg m/s] (0 in frame F)
     :param stopped: False when ``max_time`` ran out first
+    :param held_time: compliant: when every brake last began to hold [s]; None: rigid, or
+        not held at the end
+    :param rotor_motion: compliant: the largest brake-side excursion [rad] over the hold
+        window, the regularized friction's creep (0 for a rigid run)
     """
 
     travel: float
@@ -101,6 +128,8 @@ class SimResult:
     stop_time: float
     momentum: float
     stopped: bool
+    held_time: Optional[float] = None
+    rotor_motion: float = 0.0
 
 
 def _rotation_angle(rot: np.ndarray) -> float:
@@ -190,6 +219,45 @@ class BrakeSim:
         self.arm_dofs = np.array([m.jnt_dofadr[m.joint(n).id] for n in config.joint_names])
         self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in config.joint_names])
         self.friction = m.dof_frictionloss.copy()
+        if options.compliance is not None:
+            self.spring_dofs = np.array([m.jnt_dofadr[m.joint(f'{n}_compliance').id]
+                                         for n in config.joint_names])
+            # a brake of zero torque has no friction row: its rotor must be still instead
+            self.free_rotors = self.arm_dofs[self.friction[self.arm_dofs] <= 0.0]
+
+    def brakes_hold(self) -> bool:
+        """
+        Return whether every brake holds: its friction force strictly inside its bound.
+
+        MuJoCo's force of a slipping brake equals ``frictionloss`` (its linear zone); a held
+        one's is smaller (the quadratic zone). The forces are those of the last step's solve.
+        Its ``efc_state`` is no guide: MuJoCo 4.0.1 reports a held brake as LINEARNEG or
+        LINEARPOS.
+        """
+        d = self.data
+        n = d.nefc
+        rows = d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF
+        held = np.all(np.abs(d.efc_force[:n][rows]) < d.efc_frictionloss[:n][rows])
+        return bool(held) and bool(np.all(np.abs(d.qvel[self.free_rotors])
+                                          < self.options.stop_rate))
+
+    def slowest_spring_period(self) -> float:
+        """
+        Return the period of the slowest spring mode at the current state, brakes held [s].
+
+        The rotors held, the links and the free base move on the springs alone; the base
+        eliminated at zero momentum, ``H = M_ss - M_sb M_bb^-1 M_bs`` over the springs'
+        dofs, and ``1 / omega^2`` are the eigenvalues of ``K^-1/2 H K^-1/2``.
+        """
+        m, d = self.model, self.data
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        s, b = self.spring_dofs, np.arange(6)
+        coupling = full[np.ix_(s, b)]
+        h = full[np.ix_(s, s)] - coupling @ np.linalg.solve(full[np.ix_(b, b)], coupling.T)
+        scale = 1.0 / math.sqrt(float(self.options.compliance))
+        slowest = float(np.linalg.eigvalsh(scale * h * scale)[-1])
+        return 2.0 * math.pi * math.sqrt(slowest)
 
     def _relative(self) -> Tuple[np.ndarray, np.ndarray]:
         d = self.data
@@ -254,26 +322,41 @@ class BrakeSim:
         rest_since = None
         steps_max = int(opts.max_time / self.timestep)
         watched = self.arm_dofs
+        compliant = opts.compliance is not None
         hold = opts.stop_hold
-        if opts.compliance is not None:
-            hold = max(hold, opts.compliance_hold)
         braking = opts.brake_delay <= 0.0
         stopped = False
-        chunk = 1 if opts.compliance is not None or opts.brake_delay > 0.0 else 10
-        for _ in range(0, steps_max, chunk):
+        rotor_start = rotor_motion = None
+        chunk = 1 if compliant or opts.brake_delay > 0.0 else 10
+        steps = 0
+        # a compliant run whose brakes hold at max_time finishes its window
+        while steps < steps_max or (compliant and rest_since is not None):
             mujoco.mj_step(m, d, chunk)
+            steps += chunk
             if not braking and d.time >= opts.brake_delay - 1e-12:
                 m.dof_frictionloss[:] = self.friction
                 braking = True
             p, r = self._relative()
             travel = max(travel, float(np.linalg.norm(p - p0)))
             angle = max(angle, _rotation_angle(r0.T @ r))
-            if braking and np.max(np.abs(d.qvel[watched])) < opts.stop_rate:
+            if compliant:
+                at_rest = braking and self.brakes_hold()
+            else:
+                at_rest = braking and np.max(np.abs(d.qvel[watched])) < opts.stop_rate
+            if at_rest:
                 if rest_since is None:
                     rest_since = d.time
+                    if compliant:
+                        hold = max(opts.stop_hold, opts.compliance_hold,
+                                   self.slowest_spring_period())
+                        rotor_start = d.qpos[self.arm_qpos].copy()
+                        rotor_motion = 0.0
                 elif d.time - rest_since >= hold:
                     stopped = True
                     break
+                if compliant:
+                    rotor_motion = max(rotor_motion, float(np.max(np.abs(
+                        d.qpos[self.arm_qpos] - rotor_start))))
             else:
                 rest_since = None
         p, r = self._relative()
@@ -281,7 +364,9 @@ class BrakeSim:
         return SimResult(travel=travel, angle=angle,
                          final_travel=float(np.linalg.norm(p - p0)),
                          final_angle=_rotation_angle(r0.T @ r), stop_time=float(d.time),
-                         momentum=momentum, stopped=stopped)
+                         momentum=momentum, stopped=stopped,
+                         held_time=rest_since if compliant and stopped else None,
+                         rotor_motion=rotor_motion if stopped and rotor_motion else 0.0)
 
     def ratio(self, q, twist, distance_limit: float, angle_limit: float,
               measure: str = 'both') -> Tuple[float, SimResult]:

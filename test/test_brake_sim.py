@@ -111,6 +111,39 @@ def test_stiff_compliance_approaches_rigid(governor, sim):
     assert stiff.run(CONFIG_1, 0.05 * X).travel == pytest.approx(rigid, rel=0.02)
 
 
+def test_compliant_stop_comes_to_rest_while_its_links_ring(governor):
+    # configuration 1, x at 0.05 m/s on 1e5 N m/rad springs. The held brakes' regularized
+    # friction creeps at 1e-7 rad/s per N m of spring torque, so the brake-side rates never
+    # fell below stop_rate and every such run ended "not at rest" at 120 s. Measured: every
+    # brake holds from 38.9 s, the run ends one slowest spring period (26.5 s) later.
+    sim = BrakeSim(governor.config, urdf_text(governor.config), SimOptions(compliance=1e5))
+    result = sim.run(CONFIG_1, 0.05 * X)
+    assert result.stopped and result.held_time == pytest.approx(38.9, abs=0.5)
+    period = sim.slowest_spring_period()
+    assert 20.0 < period < 35.0
+    assert result.stop_time - result.held_time == pytest.approx(period, rel=0.05)
+    assert sim.brakes_hold()
+    # the rotors creep (above stop_rate) but stay put while the links ring on their springs
+    assert np.max(np.abs(sim.data.qvel[sim.arm_dofs])) > sim.options.stop_rate
+    assert 0.0 < result.rotor_motion < 1e-3
+    assert np.max(np.abs(sim.data.qvel[sim.spring_dofs])) > 1e-4
+    assert result.travel == pytest.approx(0.08772, rel=1e-3)
+    assert result.final_travel < result.travel
+
+
+def test_rigid_runs_are_unchanged(sim):
+    # recorded before the compliant rest test replaced the rate test for compliant runs
+    rigid = sim.run(CONFIG_1, 0.05 * X)
+    assert rigid.stopped and rigid.held_time is None and rigid.rotor_motion == 0.0
+    assert rigid.travel == pytest.approx(0.09628735268345659, rel=1e-9)
+    assert rigid.angle == pytest.approx(0.013410631695039137, rel=1e-9)
+    assert rigid.stop_time == pytest.approx(8.03, abs=1e-9)
+    delayed = BrakeSim(sim.config, urdf_text(sim.config), SimOptions(brake_delay=0.3))
+    late = delayed.run(CONFIG_1, 0.01 * PITCH)
+    assert late.angle == pytest.approx(0.0539060845912076, rel=1e-9)
+    assert late.stop_time == pytest.approx(11.6, abs=1e-9)
+
+
 def test_paper_matrix_subset():
     # 32K, configuration 1, x and z: measured 0.734 ft (efficiency 0.606) and 1.967 ft
     # (0.992); the paper measured 0.990 and 2.365 ft (MIRRORS).
