@@ -23,7 +23,7 @@ show that no other parameter set inside it stops longer.
 """
 
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import List, Optional, Sequence, Tuple
 
@@ -50,8 +50,10 @@ MAX_STEPS = 20000
 # a stop is given up once its travel is this many times the limit
 GIVE_UP = 4.0
 # the iteration on the speed: aim this far below the limit, accept within this band, most runs
-_AIM = 0.998
-_BAND = 0.012
+_AIM = 0.992
+# the first integrated run's scale, as a fraction of the frozen-inertia guess
+_FIRST = 0.7
+_BAND = 0.007
 _MAX_RUNS = 8
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
 
@@ -329,8 +331,7 @@ class BrakedStop:
         return Stop(fine.distance + err_d, fine.angle + err_a, fine.time, fine.events, True,
                     err_d, err_a)
 
-    def safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray, v_norm: float,
-                   w_norm: float) -> SafeScale:
+    def safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
         """
         Return the largest scale of ``qdot_unit`` whose braked stop stays within both limits.
 
@@ -338,11 +339,19 @@ class BrakedStop:
             tolerances)
         :param q: joint positions [rad]
         :param qdot_unit: joint rates of the direction at unit scale [rad/s]
-        :param v_norm: tool speed at unit scale [m/s]
-        :param w_norm: tool rotation rate at unit scale [rad/s]
         """
-        q = np.asarray(q, dtype=float)
         qdot_unit = np.asarray(qdot_unit, dtype=float)
+        # the same direction at any length takes the same path: its largest joint rate is 1
+        # (the step control and the iteration's acceptance are thresholds, which a different
+        # rounding of the direction could otherwise cross)
+        length = float(np.max(np.abs(qdot_unit)))
+        if not length > 0.0:
+            return SafeScale(0.0, None, '', 0, 'braked_stop: the direction moves no joint')
+        found = self._safe_scale(config, np.asarray(q, dtype=float), qdot_unit / length)
+        return replace(found, scale=found.scale / length)
+
+    def _safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
+        """Return :meth:`safe_scale` for joint rates whose largest is 1."""
         d_lim, a_lim = config.stop_distance, config.stop_angle
         stiffness = np.asarray(config.stiffness, dtype=float)
         delay = config.brake_delay
@@ -350,19 +359,20 @@ class BrakedStop:
         # first guess: the frozen-inertia stop, exact phase by phase, whose travel grows with the
         # square of the speed; each run then gives the stop time per unit scale that sets the
         # next run's step
-        guesses = []
+        frozen = 0.0
         t_unit = 0.0
         for pset in sets:
             distance, angle, time = stop_kernel.frozen_stop(self.chain.chain, pset.bodies, q,
                                                             qdot_unit, pset.torques)
             ratio = max(distance / d_lim, angle / a_lim)
             if math.isfinite(ratio) and ratio > 0.0:
-                guesses.append(math.sqrt(_AIM / ratio))
+                frozen = max(frozen, ratio)
                 t_unit = max(t_unit, time)
-        if not guesses:
+        if frozen <= 0.0:
             return SafeScale(0.0, None, sets[0].label, 0,
                              'braked_stop found no stop along the command (frozen inertia)')
-        scale = min(guesses)
+        # the velocity-product torques lengthen most stops: start below the frozen guess
+        scale = _FIRST * math.sqrt(_AIM / frozen)
 
         def dt_for(s: float) -> float:
             # the stop's expected length at scale s
@@ -402,7 +412,7 @@ class BrakedStop:
                                  'braked_stop predicts no motion along the command')
             history.append((scale, ratio))
             t_unit = max(max(st.time - delay, 0.0) for st in found) / scale or t_unit
-            if _AIM - _BAND <= ratio <= _AIM:
+            if abs(ratio - _AIM) <= _BAND:
                 break
             scale = _next_scale(history)
         else:
@@ -435,5 +445,5 @@ def _next_scale(history: List[Tuple[float, float]]) -> float:
         s0, r0 = history[-2]
         if s0 != s1 and r0 > 0.0 and r1 > 0.0 and r0 != r1:
             slope = (math.log(r1) - math.log(r0)) / (math.log(s1) - math.log(s0))
-            slope = min(max(slope, 0.5), 4.0)
+    slope = min(max(slope, 0.5), 6.0)
     return s1 * math.exp((math.log(_AIM) - math.log(r1)) / slope)

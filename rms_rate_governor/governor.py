@@ -241,7 +241,7 @@ class Governor:
         cfg = self.config
         if self._stopper is None:
             self._stopper = BrakedStop(FloatingChain(urdf_text(cfg), self.arm))
-        found = self._stopper.safe_scale(cfg, state.q, est.joint_rates, v_norm, w_norm)
+        found = self._stopper.safe_scale(cfg, state.q, est.joint_rates)
         if found.reason:
             return replace(est, stop=found.stop, bound_by=found.binding), found.reason
         scale = found.scale * cfg.speed_margin

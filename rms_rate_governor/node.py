@@ -3,6 +3,11 @@ RateGovernorNode: the ROS 2 shell around :class:`~rms_rate_governor.governor.Gov
 
 It converts messages, keeps the parameter snapshot and publishes the governed command, the
 maximum safe twist and /diagnostics. All arithmetic is in the core.
+
+Commands that arrive faster than the core governs them are not queued up: each time the node
+governs, it takes every command already waiting and governs the newest, with the newest joint
+state (the joint states waiting too are taken first). The older commands get no output; they are
+counted on /diagnostics (``commands_superseded``).
 """
 
 import math
@@ -123,6 +128,11 @@ class RateGovernorNode(Node):
         self.last_command_time = None
         self.timed_out = True
         self.commands = 0
+        self.superseded = 0
+        # Governor.step of the last governed command and the longest since the last
+        # /diagnostics message [ms]; -inf (published as nan) when there is none
+        self.step_ms_last = -math.inf
+        self.step_ms_max = -math.inf
         self.last_published_level = None
         self.watchdog = self.create_timer(WATCHDOG_PERIOD, self._watchdog)
         self.diag_timer = self.create_timer(self.config.diagnostic_period,
@@ -170,16 +180,21 @@ class RateGovernorNode(Node):
         names = ', '.join(p.name for p in parameters)
         self.get_logger().info(f'parameters changed: {names}')
 
-    def _log_throttled(self, level: str, text: str) -> None:
+    def _log_throttled(self, level: str, text: str, key: str = '') -> None:
         """
-        Log at most once per second per level.
+        Log at most once per second per level, or per ``key`` when one is given.
 
         rclpy's own ``throttle_duration_sec`` inspects the caller's stack frame on every call,
         even a suppressed one: about 150 us, more than governing the command.
+
+        :param level: ``'error'`` or ``'warning'``
+        :param text: the message
+        :param key: what is throttled together (default: the level)
         """
         now = time.monotonic()
-        if now - self._last_log.get(level, -math.inf) >= LOG_THROTTLE:
-            self._last_log[level] = now
+        key = key or level
+        if now - self._last_log.get(key, -math.inf) >= LOG_THROTTLE:
+            self._last_log[key] = now
             # one call site per severity: rclpy refuses a severity change at a call site
             if level == 'error':
                 self.get_logger().error(text)
@@ -194,20 +209,74 @@ class RateGovernorNode(Node):
             self._log_throttled('warning', f'dropped joint state: {why}')
 
     def _on_command(self, msg) -> None:
+        """
+        Govern the newest command: ``msg``, or the last of those already waiting behind it.
+
+        The executor takes one message per subscription each time it waits, so commands that
+        arrived while the previous one was governed would be answered one by one, ever later.
+        Instead they are all taken here, without waiting, and only the newest is governed; the
+        others are superseded: counted, and answered by nothing. When commands come slower than
+        the governor, nothing is waiting and ``msg`` is governed at once.
+
+        :param msg: the command the executor took (Twist, or TwistStamped with ``stamped``)
+        """
+        superseded = 0
+        while True:
+            newer = self._take_command()
+            if newer is None:
+                break
+            msg = newer
+            superseded += 1
+        self.commands += 1 + superseded
+        # and the newest joint state: those that arrived meanwhile wait behind this callback
+        self._take_joint_states()
+        if superseded:
+            self.superseded += superseded
+            self._log_throttled(
+                'warning', f'commands arrive faster than they are governed (last step '
+                           f'{_float(self.step_ms_last)} ms): governing the newest, '
+                           f'{superseded} superseded ({self.superseded} of {self.commands} '
+                           'in all)',
+                key='superseded')
+        self._govern(msg)
+
+    def _take_command(self):
+        """Return the next command waiting on ``~/cmd_in``, or None at once when there is none."""
+        with self.cmd_sub.handle:
+            taken = self.cmd_sub.handle.take_message(self.msg_type, self.cmd_sub.raw)
+        return None if taken is None else taken[0]
+
+    def _take_joint_states(self) -> None:
+        """Take every joint state waiting on ``joint_states``, in order, without waiting."""
+        while True:
+            with self.joint_sub.handle:
+                taken = self.joint_sub.handle.take_message(JointState, self.joint_sub.raw)
+            if taken is None:
+                return
+            self._on_joint_state(taken[0])
+
+    def _govern(self, msg) -> None:
+        """
+        Govern one command and publish its output and limit, timing ``Governor.step``.
+
+        :param msg: the command (Twist, or TwistStamped with ``stamped``)
+        """
         twist = msg.twist if self.config.stamped else msg
         command = (twist.linear.x, twist.linear.y, twist.linear.z,
                    twist.angular.x, twist.angular.y, twist.angular.z)
         now = self._now()
         self.last_command_time = now
         self.timed_out = False
-        self.commands += 1
         if self.config.stamped and msg.header.frame_id and \
                 msg.header.frame_id != self.config.command_frame:
             result = zero(ERROR, f'command in frame {msg.header.frame_id!r}, expected '
                                  f'{self.config.command_frame!r}')
         else:
             q, why = self.monitor.latest(now)
+            start = time.perf_counter()
             result = self.governor.step(q, command, why)
+            self.step_ms_last = (time.perf_counter() - start) * 1e3
+            self.step_ms_max = max(self.step_ms_max, self.step_ms_last)
         stamp = msg.header.stamp if self.config.stamped else None
         self._publish(result, stamp if stamp is not None and (stamp.sec or stamp.nanosec)
                       else None)
@@ -262,9 +331,16 @@ class RateGovernorNode(Node):
             'allowed_angular_rad_s': _float(math.hypot(*result.max_safe[3:])),
             'f_max_n': _float(est.f_max) if est else 'nan',
             't_max_n_m': _float(est.t_max) if est else 'nan',
+            'estimator': cfg.estimator,
+            # braked_stop: the parameter set of the declared tolerance box that bound the speed
+            'bound_by': est.bound_by if est and est.bound_by else '',
+            'stop_time_s': _float(est.stop.time) if est and est.stop else 'nan',
             'stop_distance_m': _float(cfg.stop_distance),
             'stop_angle_rad': _float(cfg.stop_angle),
             'commands': str(self.commands),
+            'commands_superseded': str(self.superseded),
+            'step_ms_last': _float(self.step_ms_last),
+            'step_ms_max': _float(self.step_ms_max),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
@@ -272,6 +348,7 @@ class RateGovernorNode(Node):
         array.status = [status]
         self.diag_pub.publish(array)
         self.last_published_level = result.level
+        self.step_ms_max = -math.inf
 
 
 def main(args=None):

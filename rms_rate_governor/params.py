@@ -16,7 +16,7 @@ import numpy as np
 from .mass import MassProperties, MassPropertiesError
 
 MODES = ('proportional', 'full_deflection', 'clip')
-ESTIMATORS = ('paper', 'braked_stop')
+ESTIMATORS = ('braked_stop', 'paper')
 
 SRMS_JOINTS = ('shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
                'wrist_roll')
@@ -110,10 +110,10 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               'robot_state_publisher.', read_only=True),
     ParamSpec('mode', 'string', 'full_deflection', '', 'How the limit is applied to the '
               'command.', choices=MODES),
-    ParamSpec('estimator', 'string', 'paper', '', 'How the safe speed is estimated: paper, the '
-              "paper's two-body ramp, or braked_stop, the integrated braked stop of the whole "
-              'free-floating chain (brake delay, joint compliance and the declared tolerances '
-              'included).', choices=ESTIMATORS),
+    ParamSpec('estimator', 'string', 'braked_stop', '', 'How the safe speed is estimated: '
+              'braked_stop, the integrated braked stop of the whole free-floating chain (brake '
+              'delay, joint compliance and the declared tolerances included), or paper, the '
+              "paper's two-body ramp (it can overshoot the limits).", choices=ESTIMATORS),
     ParamSpec('brake_delay', 'double', 0.0, 's', 'Time from the stop decision to brake '
               'engagement, during which the chain coasts with zero joint torque.', lower=0.0,
               upper=10.0),

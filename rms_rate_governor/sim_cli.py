@@ -380,7 +380,7 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest='command', required=True)
     for name in ('paper-matrix', 'random'):
         p = sub.add_parser(name)
-        p.add_argument('--estimator', default='paper', choices=ESTIMATORS,
+        p.add_argument('--estimator', default=ESTIMATORS[0], choices=ESTIMATORS,
                        help="the governor's estimator under test")
         p.add_argument('--json', action='store_true', help='print {"runs": [...], "summary"}')
         p.add_argument('--plot', metavar='FILE.png', help='write a chart')

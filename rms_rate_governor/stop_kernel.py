@@ -31,11 +31,13 @@ import numba
 import numpy as np
 
 # how far an event function may end below zero and still count as on its event (relative)
-_EVENT_TOL = 1e-7
+_EVENT_TOL = 1e-6
 # regula falsi passes to place an event inside a step
 _EVENT_PASSES = 40
 # a step reaches at most this many times the time to the next predicted event
 _EVENT_REACH = 1.5
+# what _locate_event returns to have a step taken again, shorter
+RETRY = -2
 # consecutive events with no time between them before a stop is given up
 _ZENO = 100
 # how braked_stop ended
@@ -863,7 +865,10 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
         if braking:
             y1, k_end, hold_end, step, hit = _locate_event(
                 chain, bodies, work, y, k1, hold, step, y1, k_end, hold_end, n, tau, stiffness,
-                rigid, slipping, signs, rate_scale, scales)
+                rigid, slipping, signs, rate_scale, scales, time_scale)
+            if hit == RETRY:
+                h = 0.25 * step
+                continue
         # the largest excursion: the step's middle (cubic Hermite) and its end
         mid = 0.5 * (y[:n] + y1[:n]) + 0.125 * step * (y[n:2 * n] - y1[n:2 * n])
         for probe in (mid, y1[:n]):
@@ -915,7 +920,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
 
 @numba.njit(cache=True)
 def _locate_event(chain, bodies, work, y, k1, hold0, step, y1, k_hi, hold_hi, n, tau,
-                  stiffness, rigid, slipping, signs, rate_scale, scales):
+                  stiffness, rigid, slipping, signs, rate_scale, scales, time_scale):
     """
     Return the step cut at the first event inside it: ``(y_end, dy/dt, hold, step, joint)``.
 
@@ -924,52 +929,59 @@ def _locate_event(chain, bodies, work, y, k1, hold0, step, y1, k_hi, hold_hi, n,
     event moves the bracket's start, one past it its end. When the passes run out the step ends
     at the bracket's start (no event yet: the next step goes on from there), or, if that is still
     the step's start, at its end with the event taken there. ``joint`` is -1 when no event ends
-    the step.
+    the step, :data:`RETRY` when the step is to be taken again shorter.
     """
     g_hi = _events(y1, hold_hi, n, tau, stiffness, rigid, slipping, signs, rate_scale)
-    if np.min(g_hi) >= -_EVENT_TOL:
+    if np.min(g_hi) >= 0.0:
         return y1, k_hi, hold_hi, step, -1
+    if np.min(g_hi) >= -_EVENT_TOL:
+        # the step ends just past an event: the event is there
+        return y1, k_hi, hold_hi, step, np.argmin(g_hi)
     g_lo = _events(y, hold0, n, tau, stiffness, rigid, slipping, signs, rate_scale)
     d_lo = _event_slopes(k1, n, rigid, slipping, signs, y[2 * n:], stiffness, tau, rate_scale)
     d_hi = _event_slopes(k_hi, n, rigid, slipping, signs, y1[2 * n:], stiffness, tau,
                          rate_scale)
     lo, hi = 0.0, step
     y_lo, k_lo, h_lo = y, k1, hold0
-    crossing = g_hi < -_EVENT_TOL
+    crossing = g_hi < 0.0
     clear = g_lo > _EVENT_TOL
     for i in range(n):
         if crossing[i] and not clear[i]:
-            # on its event already at the step's start (within the tolerance): take it there
+            # on its event at the step's start (within the tolerance) and past it at the end: a
+            # joint that has just begun to slip and turns back at once, or the step's error.
+            # A shorter step tells which; once the step is negligible, the event is at the start.
+            if step > 1e-9 * time_scale:
+                return y1, k_hi, hold_hi, step, RETRY
             return y, k1, hold0, 0.0, i
+    kept_lo = kept_hi = 0
     for attempt in range(_EVENT_PASSES):
         frac = 1.0
         for i in range(n):
-            if g_hi[i] < -_EVENT_TOL:
+            if g_hi[i] < 0.0:
                 if attempt == 0:
                     f = _first_root(g_lo[i], d_lo[i], g_hi[i], d_hi[i], hi - lo)
                 else:
-                    f = max(g_lo[i], 0.0) / (max(g_lo[i], 0.0) - g_hi[i])
+                    # regula falsi, Illinois: the end kept twice in a row counts half
+                    a = max(g_lo[i], 0.0) * (0.5 if kept_lo >= 2 else 1.0)
+                    b = g_hi[i] * (0.5 if kept_hi >= 2 else 1.0)
+                    f = a / (a - b)
                 frac = min(frac, f)
         trial = lo + min(max(frac, 1e-6), 1.0 - 1e-9) * (hi - lo)
         y_t, k_t, hold_t, _ = _dp5(chain, bodies, work, y, k1, trial, n, tau, stiffness, rigid,
                                    slipping, signs, True, scales)
         g_t = _events(y_t, hold_t, n, tau, stiffness, rigid, slipping, signs, rate_scale)
-        if np.min(g_t) < -_EVENT_TOL:
+        worst = np.argmin(g_t)
+        if g_t[worst] < 0.0:
+            # past the first event: the event, when only just past it (so that the phase that
+            # follows starts on the right side of it)
             hi, g_hi, y1, k_hi, hold_hi = trial, g_t, y_t, k_t, hold_t
+            kept_lo, kept_hi = kept_lo + 1, 0
+            if g_t[worst] >= -_EVENT_TOL:
+                return y_t, k_t, hold_t, trial, worst
         else:
             lo, g_lo, y_lo, k_lo, h_lo = trial, g_t, y_t, k_t, hold_t
-            # on the event: one of the functions that crossed is at zero (a joint that has just
-            # begun to slip sits at zero too, but moving away from it)
-            best = -1
-            for i in range(n):
-                if crossing[i] and clear[i] and g_t[i] <= _EVENT_TOL and \
-                        (best < 0 or g_t[i] < g_t[best]):
-                    best = i
-            if best >= 0:
-                return y_t, k_t, hold_t, trial, best
+            kept_lo, kept_hi = 0, kept_hi + 1
         if hi - lo <= 1e-9 * step:
-            # a function that started on zero (a joint that had just begun to slip) has its
-            # crossing bracketed this closely: the event is at the bracket's end
             return y1, k_hi, hold_hi, hi, np.argmin(g_hi)
     if lo > 0.0:
         return y_lo, k_lo, h_lo, lo, -1

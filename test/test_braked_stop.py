@@ -187,9 +187,7 @@ def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corn
     for q, axis in ((CONFIG_1, 0), (CONFIG_2, 1)):
         state = governor.arm.state(q)
         qdot = damped_pinv(state.jacobian, 1e-6) @ np.eye(6)[axis]
-        moved = state.jacobian @ qdot
-        found = stopper.safe_scale(cfg, q, qdot, float(np.linalg.norm(moved[:3])),
-                                   float(np.linalg.norm(moved[3:])))
+        found = stopper.safe_scale(cfg, q, qdot)
         assert found.scale > 0.0 and found.binding.startswith('brakes -10 %')
         worst = parameter_sets(stopper.chain, cfg, qdot, q)[0]
         for _ in range(12):
@@ -204,6 +202,19 @@ def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corn
             assert stop.distance <= cfg.stop_distance and stop.angle <= cfg.stop_angle
 
 
+def test_a_direction_at_any_length_gets_the_same_speed():
+    # the replay checks recompute the safe speed along the output, whose length differs from
+    # the command's: the same direction must take the same path
+    governor = srms_governor(estimator='braked_stop')
+    state = governor.arm.state(CONFIG_2)
+    jinv = damped_pinv(state.jacobian, 1e-6)
+    direction = np.array([0.3, -0.2, 0.1, 0.01, 0.0, -0.02])
+    base = governor.allowed(state, jinv, direction)
+    for factor in (1e-3, 0.37, 7.0):
+        other = governor.allowed(state, jinv, factor * direction)
+        assert other.scale * factor == pytest.approx(base.scale, rel=1e-12)
+
+
 def test_tolerances_are_validated():
     with pytest.raises(Exception, match='brake_torque_tolerance has 2 values'):
         build_config({'brake_torque_tolerance': [0.1, 0.2]})
@@ -211,4 +222,4 @@ def test_tolerances_are_validated():
         build_config({'payload_mass_tolerance': 1.5})
     cfg = build_config({'joint_stiffness': [1e5]})
     assert list(cfg.stiffness) == [1e5] * 6
-    assert build_governor(cfg).config.estimator == 'paper'
+    assert build_governor(cfg).config.estimator == 'braked_stop'

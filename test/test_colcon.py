@@ -63,7 +63,10 @@ def test_colcon_identifies_an_ament_python_package(workspace):
 def test_installed_table_tool_finds_its_data_through_the_ament_index(workspace):
     ws, env, _ = workspace
     tool = ws / 'install' / 'rms_rate_governor' / 'lib' / 'rms_rate_governor' / 'rms_rate_limit'
-    out = subprocess.run(sourced(ws, f'{tool} --joints -90 90 -71 0 0 0 --degrees --json'),
+    # the data lookup is the subject: the paper's estimator, whose kernels compile in seconds
+    # (braked_stop's first call in a fresh install compiles its own for about 40 s)
+    out = subprocess.run(sourced(ws, f'{tool} --joints -90 90 -71 0 0 0 --degrees --json '
+                                     '--estimator paper'),
                          env=env, capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stderr
     assert '"governed_translation_m_s"' in out.stdout
@@ -79,7 +82,9 @@ def test_installed_rate_governor_governs(workspace):
     proc, log = start_process(sourced(ws, f'{node} --ros-args --params-file {config}'), env=env)
     probe = Probe(ctx)
     try:
-        assert probe.wait_connected(30.0), open(log).read()
+        # a fresh colcon install has no compiled kernels: the node compiles them (about 40 s
+        # here, more while the machine is busy) before it subscribes
+        assert probe.wait_connected(180.0), open(log).read()
         probe.q = list(CONFIG_1)
         assert probe.wait_governing(), open(log).read()
         out = probe.command_and_wait([0.99, 0, 0, 0, 0, 0])

@@ -4,8 +4,8 @@ import collections
 import itertools
 import math
 
-from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, srms_governor, \
-    SRMS_JOINTS
+import helpers
+from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, SRMS_JOINTS
 import numpy as np
 import pytest
 
@@ -15,6 +15,17 @@ from rms_rate_governor.rate_limit import damped_pinv
 
 
 UNIT_X = np.array([1.0, 0, 0, 0, 0, 0])
+
+
+def srms_governor(**overrides):
+    """
+    Return the bundled SRMS governor with the paper's estimator unless told otherwise.
+
+    The worked examples, the square-root scalings and the compiled step are the paper's law in
+    closed form; the properties every estimator must have are parametrized over both.
+    """
+    overrides.setdefault('estimator', 'paper')
+    return helpers.srms_governor(**overrides)
 
 
 def allowed_along(gov, q, twist):
@@ -79,9 +90,10 @@ def test_clip_worked_example():
     np.testing.assert_allclose(fast.twist, k * cmd, rtol=1e-12)
 
 
+@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
 @pytest.mark.parametrize('mode', ['proportional', 'full_deflection', 'clip'])
-def test_output_keeps_direction_and_never_exceeds_the_safe_speed(mode):
-    gov = srms_governor(mode=mode)
+def test_output_keeps_direction_and_never_exceeds_the_safe_speed(mode, estimator):
+    gov = srms_governor(mode=mode, estimator=estimator)
     rng = np.random.default_rng(11)
     checked = 0
     for _ in range(150):
@@ -197,11 +209,13 @@ def chain_governor(joints, **overrides):
 
     n = len(joints)
     names = [f'j{k}' for k in range(n)]
+    urdf = chain_urdf(joints)
     cfg = build_config(dict(joint_names=names, base_frame='base', tool_frame='tool',
                             command_frame='base', brake_torques=[100.0] * n,
                             joint_rate_limits=[1.0] * n, base_mass=1000.0,
-                            base_com=[0.0, 0.0, 0.0], mode='clip', **overrides))
-    return Governor(ArmModel(chain_urdf(joints), names, 'base', 'tool', 'base'), cfg)
+                            base_com=[0.0, 0.0, 0.0], mode='clip', robot_description=urdf,
+                            **overrides))
+    return Governor(ArmModel(urdf, names, 'base', 'tool', 'base'), cfg)
 
 
 def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():

@@ -30,7 +30,7 @@ def test_damped_pinv_equals_the_svd_one(shape):
 
 
 def test_the_governors_estimate_equals_the_numpy_estimator():
-    governor = srms_governor()
+    governor = srms_governor(estimator='paper')
     cfg = governor.config
     rng = np.random.default_rng(11)
     for _ in range(100):

@@ -3,6 +3,7 @@
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from helpers import CONFIG_1, srms_governor
 import numpy as np
 from probe import Probe
@@ -93,15 +94,48 @@ def test_set_parameters_accepted_and_rejected(context):
         node.destroy_node()
 
 
-def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
-    node = make_node(context, mode='proportional')
+def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
+    # braked_stop with a declared brake tolerance: the speed is vouched for at the weakest
+    # brakes, and /diagnostics says so, with the estimator and the vouching stop's length
+    node = make_node(context, mode='proportional', brake_torque_tolerance=[0.1])
     probe = Probe(context)
     probe.executor.add_node(node)
     try:
         probe.q = list(CONFIG_1)
         assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
         out = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
-        expected = srms_governor(mode='proportional').step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
+        expected = srms_governor(mode='proportional', brake_torque_tolerance=[0.1]).step(
+            CONFIG_1, [0.5, 0, 0, 0, 0, 0])
+        np.testing.assert_allclose(out, expected.twist, rtol=1e-9, atol=1e-15)
+        seen = len(probe.diagnostics)
+        for _ in range(60):
+            probe.command([0.5, 0, 0, 0, 0, 0])
+            probe.spin_for(0.05)
+            if len(probe.diagnostics) > seen:
+                break
+        values = probe.diagnostics[-1][3]
+        assert values['estimator'] == 'braked_stop'
+        assert values['bound_by'] == 'brakes -10 %'
+        # diagnostics carry six significant digits
+        assert float(values['stop_time_s']) == pytest.approx(expected.estimate.stop.time,
+                                                             rel=1e-5)
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()
+
+
+def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
+    # the paper's estimator, whose safe speed goes with the square root of the stop distance
+    node = make_node(context, mode='proportional', estimator='paper')
+    probe = Probe(context)
+    probe.executor.add_node(node)
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        out = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
+        core = srms_governor(mode='proportional', estimator='paper')
+        expected = core.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
         np.testing.assert_allclose(out, expected.twist, rtol=1e-9, atol=1e-15)
         assert probe.wait_for(lambda: probe.limits, 3.0)
         _, limit = probe.limits[-1]
@@ -121,6 +155,96 @@ def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
         assert level == 0 and values['mode'] == 'proportional'
         assert float(values['v_max_m_s']) == pytest.approx(2.0 * expected.v_max, rel=1e-4)
         assert math.isnan(float(values['w_max_rad_s']))
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()
+
+
+def test_a_burst_faster_than_the_governor_is_governed_newest_first(context, capfd):
+    """
+    Commands at 1 kHz into a governor that takes 4 ms: the newest waiting one is governed.
+
+    The core is wrapped in a test double whose step sleeps 4 ms in 1 ms slices and publishes
+    the burst's next command at each slice, so that commands arrive while the governor is busy,
+    4 per step, whatever the machine's speed. The first of each 4 is taken by the executor and
+    the node takes the other 3 behind it: when the process delivers at once (Fast DDS's
+    intra-process delivery), exactly 1 + 80 / 4 = 21 of the 81 commands are answered and 60
+    superseded; the test allows half to twice as many answers. What it asserts exactly: each
+    output is for a command of the burst, in the order sent, the last one answered, and the
+    answers plus the superseded commands on /diagnostics are the commands sent.
+    """
+    burst = [Time(sec=1000 + k) for k in range(81)]
+    slices = 4
+    command = (0.5, 0, 0, 0, 0, 0)
+    # the paper's estimator: the double alone makes the step slow
+    node = make_node(context, mode='proportional', stamped=True, estimator='paper')
+    probe = Probe(context, stamped=True)
+    probe.executor.add_node(node)
+    pending = list(burst)
+    real_step = node.governor.step
+
+    def slow_step(*args):
+        for _ in range(slices):
+            time.sleep(0.001)
+            if pending:
+                probe.command(command, stamp=pending.pop(0))
+        return real_step(*args)
+
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        node.governor.step = slow_step
+        core = srms_governor(mode='proportional', estimator='paper')
+        expected = core.step(CONFIG_1, command).twist
+        stamps = {(t.sec, t.nanosec): k for k, t in enumerate(burst)}
+        before, limits_before = len(probe.outputs), len(probe.limit_msgs)
+        t0 = time.monotonic()
+        probe.command(command, stamp=pending.pop(0))
+
+        def answered(k):
+            return any(stamps.get((o[2].header.stamp.sec, o[2].header.stamp.nanosec)) == k
+                       for o in probe.outputs[before:])
+
+        assert probe.wait_for(lambda: answered(len(burst) - 1), 10.0)
+        last = len(probe.outputs)
+        # then the command timeout's zero (0.25 s), and a diagnostics message after it
+        assert probe.wait_for(lambda: len(probe.outputs) > last, 2.0)
+        done = time.monotonic()
+        assert probe.wait_for(lambda: any(d[0] > done for d in probe.diagnostics), 2.0)
+        probe.spin_for(0.1)
+        outputs = probe.outputs[before:]
+        index = [stamps.get((o[2].header.stamp.sec, o[2].header.stamp.nanosec))
+                 for o in outputs]
+        answers = index[:last - before]
+        # every answer is to a command of the burst, in order, the last one included ...
+        assert None not in answers and answers == sorted(set(answers)), answers
+        assert answers[0] == 0 and answers[-1] == len(burst) - 1
+        for out in outputs[:len(answers)]:
+            np.testing.assert_allclose(out[1], expected, rtol=1e-9, atol=1e-15)
+        limits = [stamps.get((m.header.stamp.sec, m.header.stamp.nanosec))
+                  for m in probe.limit_msgs[limits_before:]]
+        assert limits[:len(answers)] == answers
+        # ... and after the last, only the timeout's zero, stamped with the node's time
+        assert index[len(answers):] == [None] and outputs[-1][1] == (0.0,) * 6
+        steps = (len(burst) - 1) // slices + 1
+        assert steps // 2 <= len(answers) <= 2 * steps
+        # /diagnostics: answers + superseded = commands received = commands sent
+        values = [d[3] for d in probe.diagnostics if d[0] > t0]
+        final = values[-1]
+        assert int(final['commands']) == len(burst)
+        assert int(final['commands_superseded']) == len(burst) - len(answers) > 0
+        # Governor.step's time: the double's 4 ms at least, in every message after a step
+        assert float(final['step_ms_last']) >= 4.0
+        maxima = [float(v['step_ms_max']) for v in values]
+        assert any(math.isfinite(m) for m in maxima)
+        assert all(m >= 4.0 for m in maxima if math.isfinite(m)), maxima
+        # and the node said so in its log
+        assert 'commands arrive faster than they are governed' in capfd.readouterr().err
+        with capfd.disabled():
+            print(f'burst of {len(burst)}: {len(answers)} answered, '
+                  f'{final["commands_superseded"]} superseded, '
+                  f'step_ms_last {final["step_ms_last"]}, step_ms_max {maxima}')
     finally:
         probe.executor.remove_node(node)
         probe.destroy()

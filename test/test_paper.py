@@ -12,7 +12,7 @@ from rms_rate_governor.cli import PAPER_CONFIGS, PAPER_NEW, paper_rows
 from rms_rate_governor.params import FT
 
 
-ROWS = paper_rows()
+ROWS = paper_rows('paper')
 
 
 @pytest.mark.parametrize('row', ROWS, ids=lambda r: f'{r["payload"]}-config{r["config"]}')
@@ -44,8 +44,9 @@ def run_cli(*args):
 
 def test_cli_json_interface(repo):
     degrees = PAPER_CONFIGS[2]
-    doc = json.loads(run_cli('--config', f'{repo}/config/srms_32k.yaml', '--joints',
-                             *map(str, degrees), '--degrees', '--json'))
+    doc = json.loads(run_cli('--config', f'{repo}/config/srms_32k.yaml', '--estimator',
+                             'paper', '--joints', *map(str, degrees), '--degrees', '--json'))
+    assert doc['estimator'] == 'paper'
     assert set(doc) >= {'joints_rad', 'translation_m_s', 'rotation_rad_s',
                         'governed_translation_m_s', 'governed_rotation_rad_s'}
     np.testing.assert_allclose(doc['joints_rad'], np.radians(degrees), atol=1e-12)
@@ -61,6 +62,19 @@ def test_cli_json_interface(repo):
     roll, governed = doc['rotation_rad_s']['x'], doc['governed_rotation_rad_s']['x']
     assert math.degrees(roll) == pytest.approx(1.99, abs=0.01)
     assert governed < 0.95 * roll
+
+
+def test_cli_estimator_option(repo):
+    # the configs' estimator is braked_stop; --estimator paper gives the paper's figures
+    args = ('--config', f'{repo}/config/srms_32k.yaml', '--joints', '-90', '90', '-71', '0',
+            '0', '0', '--degrees', '--json')
+    braked = json.loads(run_cli(*args))
+    paper = json.loads(run_cli(*args, '--estimator', 'paper'))
+    assert braked['estimator'] == 'braked_stop' and paper['estimator'] == 'paper'
+    expected = PAPER_NEW[(1, '32k')][0]
+    assert paper['translation_m_s']['x'] / FT == pytest.approx(expected, rel=0.01)
+    # the integrated stop of the whole chain allows more than the paper's ramp here
+    assert braked['translation_m_s']['x'] > paper['translation_m_s']['x']
 
 
 def test_cli_table_and_errors(repo):

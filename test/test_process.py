@@ -49,8 +49,18 @@ def test_no_joint_state_gives_zero_and_error(system):
     proc, probe, log = system
     out = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
     assert out == (0.0,) * 6
-    assert probe.wait_for(lambda: any('no joint state received yet' in d[2]
-                                      for d in probe.diagnostics), 3.0)
+
+    def reported():
+        return any('no joint state received yet' in d[2] for d in probe.diagnostics)
+
+    # The level (ERROR) is the start-up one's, so unless that came first the reason waits for
+    # the periodic message (0.5 s), and one command's reason lasts only until its timeout
+    # zero (0.25 s): commands keep it standing.
+    end = time.monotonic() + 3.0
+    while not reported() and time.monotonic() < end:
+        probe.command([0.5, 0, 0, 0, 0, 0])
+        probe.spin_for(0.04)
+    assert reported()
     assert [d for d in probe.diagnostics if 'no joint state' in d[2]][-1][1] == 2  # ERROR
 
 

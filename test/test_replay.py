@@ -116,12 +116,19 @@ def session_full(tmp_path_factory):
 def test_session_full_deflection_never_above_the_safe_speed(session_full):
     data, report, _ = session_full
     assert report['above_safe'] == 0
-    # every command answered, plus one zero at the command timeout after the last; on failure,
-    # the bag times of the commands without an answer say when it happened
+    # Every command answered, or superseded by a newer one answered within 0.2 s of bag time
+    # (5 commands): the governor governs the newest waiting command, so a step longer than the
+    # command period (braked_stop's take a few ms, this run plays at twice real time) answers a
+    # newer one instead. Plus one zero at the command timeout after the last. On failure, the
+    # bag times of the commands without an answer say when it happened.
     answered = {i for i, _ in command_pairs(data)}
-    unanswered = [round(float(t), 3) for i, t in enumerate(data['cmd_in_t']) if i not in answered]
-    assert report['commands'] == 1525 and report['outputs'] in (1525, 1526), \
-        (report['outputs'], unanswered[:20])
+    t_in = data['cmd_in_t']
+    unanswered = [i for i in range(len(t_in)) if i not in answered]
+    late = [round(float(t_in[i]), 3) for i in unanswered
+            if not any(j in answered for j in range(i + 1, len(t_in))
+                       if t_in[j] - t_in[i] <= 0.2)]
+    assert report['commands'] == 1525 and not late, (report['outputs'], late[:20])
+    assert report['outputs'] - (1525 - len(unanswered)) in (0, 1)
     assert report['limits'] == report['outputs']
     assert report['duration_s'] >= 60.0
 
@@ -210,13 +217,23 @@ def test_faults_non_finite_commands_give_zero(faults):
 
 
 def test_faults_burst_survived(faults):
+    # 500 commands at 1 kHz: faster than braked_stop governs them (a few ms each). The governor
+    # answers the newest waiting command and supersedes the others, so the burst's answers are
+    # in order, its last command is answered, and the commands after it are answered as before.
     data, report, _ = faults
     t = np.array([bag_time(data, x) for x in data['cmd_out_t']])
-    in_burst = (t >= bag_gen.BURST[0]) & (t < bag_gen.BURST[1] + 0.05)
-    assert np.sum(in_burst) >= 100
+    cmd_t = np.array([bag_time(data, x) for x in data['cmd_in_t']])
+    in_burst = (cmd_t >= bag_gen.BURST[0]) & (cmd_t < bag_gen.BURST[1])
+    answered = dict(command_pairs(data))
+    burst = list(np.flatnonzero(in_burst))
+    outputs = [answered[i] for i in burst if i in answered]
+    assert len(outputs) >= 20 and outputs == sorted(outputs)
+    # the last of the burst, unless a stall kept it waiting until the next command superseded it
+    assert burst[-1] in answered or burst[-1] + 1 in answered
     after = t > bag_gen.BURST[1] + 0.5
     assert np.sum(after) > 150 and np.any(data['cmd_out'][after])
-    print(f'burst: {report["commands"]} commands recorded, {report["outputs"]} outputs')
+    print(f'burst: {len(burst)} commands, {len(outputs)} answered; {report["commands"]} '
+          f'commands recorded, {report["outputs"]} outputs')
 
 
 def test_sqlite3_bag_replays(tmp_path):
