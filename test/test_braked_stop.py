@@ -184,7 +184,7 @@ def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corn
     cfg = governor.config
     stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
     rng = np.random.default_rng(7)
-    for q, axis in ((CONFIG_1, 0), (CONFIG_2, 1)):
+    for q, axis in ((CONFIG_1, 0), (CONFIG_2, 1), (CONFIG_2, 4)):
         state = governor.arm.state(q)
         qdot = damped_pinv(state.jacobian, 1e-6) @ np.eye(6)[axis]
         found = stopper.safe_scale(cfg, q, qdot)
