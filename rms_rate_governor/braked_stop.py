@@ -15,11 +15,13 @@ error (see :meth:`BrakedStop.vouch`). So the allowed speed carries its own numer
 bound, and no ``speed_margin`` is needed for it.
 
 Declared tolerances (``brake_torque_tolerance``, ``payload_mass_tolerance``,
-``payload_com_tolerance``, ``base_mass_tolerance``) are taken at the corner of their box that
-stops worst: the weakest brakes, the heaviest payload and base (the stop's kinetic energy at a
-given tool speed grows with each mass), and, of the eight payload-CoM corners, the one with the
-most kinetic energy at the commanded joint rates. ``test_braked_stop.py`` samples the box to
-show that no other parameter set inside it stops longer.
+``payload_com_tolerance``, ``base_mass_tolerance``) are taken at a worst corner of their box,
+found by coordinate ascent: from the weakest brakes, the heaviest payload and base (the stop's
+kinetic energy at a given tool speed grows with each mass) and the payload-CoM corner with the
+most kinetic energy at the commanded joint rates, each brake and mass is flipped to its other
+end where that lengthens the stop; the weakest brakes alone are not always the worst.
+``test_braked_stop.py`` samples the box to show that no other parameter set inside it stops
+longer at the commands it tries.
 """
 
 from collections import namedtuple
@@ -127,6 +129,9 @@ class ParameterSet:
     label: str
     torques: np.ndarray
     bodies: Bodies
+    base_factor: float = 1.0
+    payload_factor: float = 1.0
+    com_shift: Tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -242,8 +247,10 @@ def parameter_sets(chain: FloatingChain, config, qdot: np.ndarray, q: np.ndarray
     com_tol = config.payload_com_tolerance
     parts = []
     if np.any(config.brake_tolerance > 0.0):
-        parts.append('brakes -' + '/'.join(f'{100 * t:g}' for t in
-                                           sorted(set(config.brake_tolerance.tolist()))) + ' %')
+        # a sign per joint: the end of its tolerance; the magnitudes after
+        parts.append('brakes ' + '-' * len(tau) + ' ' +
+                     '/'.join(f'{100 * t:g}' for t in
+                              sorted(set(config.brake_tolerance.tolist()))) + ' %')
     if config.payload_mass_tolerance > 0.0:
         parts.append(f'payload mass +{100 * config.payload_mass_tolerance:g} %')
     if config.base_mass_tolerance > 0.0:
@@ -259,7 +266,13 @@ def parameter_sets(chain: FloatingChain, config, qdot: np.ndarray, q: np.ndarray
                 best, shift = energy, corner
         parts.append('payload CoM ' + ', '.join(f'{s:+g}' for s in shift) + ' m')
     bodies = chain.bodies(config.base, config.payload, base_f, payload_f, shift)
-    return [ParameterSet('; '.join(parts) if parts else 'nominal', low, bodies)]
+    return [ParameterSet('; '.join(parts) if parts else 'nominal', low, bodies, base_f,
+                         payload_f, tuple(float(x) for x in shift))]
+
+
+def _has_tolerance(config) -> bool:
+    return bool(np.any(config.brake_tolerance > 0.0) or config.payload_mass_tolerance > 0.0 or
+                config.base_mass_tolerance > 0.0)
 
 
 def _ratio(stop: Stop, distance_limit: float, angle_limit: float) -> float:
@@ -374,13 +387,13 @@ class BrakedStop:
         # the velocity-product torques lengthen most stops: start below the frozen guess
         scale = _FIRST * math.sqrt(_AIM / frozen)
 
-        def dt_for(s: float) -> float:
+        def dt_for(s: float, per_scale: float = t_unit) -> float:
             # the stop's expected length at scale s
-            return max(s * t_unit, 1e-9) + delay
+            return max(s * per_scale, 1e-9) + delay
 
-        def worst(s: float, dt: float, vouched: bool, coarse=None):
+        def worst(s: float, dt: float, vouched: bool, coarse=None, among=None):
             found = []
-            for k, pset in enumerate(sets):
+            for k, pset in enumerate(among or sets):
                 qdot = s * qdot_unit
                 if vouched:
                     stop = self.vouch(pset, q, qdot, stiffness, delay, dt, (d_lim, a_lim),
@@ -394,30 +407,25 @@ class BrakedStop:
             return ratios[k], found, k
 
         runs = 0
-        history = []
-        found = None
-        for _ in range(_MAX_RUNS):
-            dt = dt_for(scale)
-            ratio, found, _k = worst(scale, dt, False)
-            runs += len(sets)
-            if found[_k].too_fast:
-                # beyond the limits before it ended: at least GIVE_UP times too far
-                scale *= math.sqrt(_AIM / GIVE_UP)
-                continue
-            if not math.isfinite(ratio):
-                return SafeScale(0.0, found[_k], sets[_k].label, runs,
-                                 'braked_stop found no stop along the command')
-            if ratio <= 0.0:
-                return SafeScale(0.0, found[_k], sets[_k].label, runs,
-                                 'braked_stop predicts no motion along the command')
-            history.append((scale, ratio))
-            t_unit = max(max(st.time - delay, 0.0) for st in found) / scale or t_unit
-            if abs(ratio - _AIM) <= _BAND:
+        refined = not _has_tolerance(config)
+        while True:
+            scale, dt, found, runs, t_unit, early = self._iterate(
+                sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for)
+            if early is not None:
+                return early
+            if refined:
                 break
-            scale = _next_scale(history)
-        else:
-            # not converged: vouch for the last scale proposed
-            dt, found = dt_for(scale), None
+            # the weakest brakes and heaviest bodies are not always the worst corner: a stronger
+            # brake on one joint can pass the motion on to others. Flip each joint's brake, and
+            # each mass, to the other end of its tolerance, one at a time, keeping every flip
+            # that lengthens the stop at this speed; then iterate on the speed again.
+            refined = True
+            corner, tried = self._worse_corner(config, sets[0], q, scale * qdot_unit, stiffness,
+                                               delay, dt, (d_lim, a_lim))
+            runs += tried
+            if corner is None:
+                break
+            sets = [corner]
         # vouch: the finer integration plus the error bound must be inside
         for _ in range(3):
             ratio, stops, k = worst(scale, dt, True, found)
@@ -430,11 +438,101 @@ class BrakedStop:
             if ratio <= 1.0:
                 return SafeScale(scale, stops[k], sets[k].label, runs)
             scale *= math.sqrt(_AIM / ratio)
-            dt = dt_for(scale)
+            dt = dt_for(scale, t_unit)
             found = None
         return SafeScale(0.0, stops[k], sets[k].label, runs,
                          f'braked_stop could not vouch for a speed (travel / limit {ratio:.4g} '
                          'after the error bound)')
+
+    def _iterate(self, sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for):
+        """
+        Iterate the scale until the worst set's stop is at the aim (the secant of safe_scale).
+
+        :returns: ``(scale, dt, found, runs, t_unit, early)``: ``t_unit`` the stop time per unit
+            scale the runs measured, ``early`` a SafeScale to return at once
+        """
+        history = []
+        found = None
+        for _ in range(_MAX_RUNS):
+            dt = dt_for(scale, t_unit)
+            ratio, found, k = worst(scale, dt, False, None, sets)
+            runs += len(sets)
+            if found[k].too_fast:
+                # beyond the limits before it ended: at least GIVE_UP times too far
+                scale *= math.sqrt(_AIM / GIVE_UP)
+                continue
+            if not math.isfinite(ratio):
+                return scale, dt, found, runs, t_unit, SafeScale(
+                    0.0, found[k], sets[k].label, runs,
+                    'braked_stop found no stop along the command')
+            if ratio <= 0.0:
+                return scale, dt, found, runs, t_unit, SafeScale(
+                    0.0, found[k], sets[k].label, runs,
+                    'braked_stop predicts no motion along the command')
+            history.append((scale, ratio))
+            t_unit = max(max(st.time - delay, 0.0) for st in found) / scale or t_unit
+            if abs(ratio - _AIM) <= _BAND:
+                return scale, dt, found, runs, t_unit, None
+            scale = _next_scale(history)
+        # not converged: vouch for the last scale proposed
+        return scale, dt_for(scale, t_unit), None, runs, t_unit, None
+
+    def _worse_corner(self, config, pset: ParameterSet, q, qdot, stiffness, delay, dt,
+                      limits) -> Tuple[Optional[ParameterSet], int]:
+        """
+        Return a corner of the tolerance box that stops longer than ``pset`` at ``qdot``.
+
+        Coordinate ascent over the box's corners from ``pset``: each joint's brake, then the
+        payload's and the base's mass, flipped to the other end of its tolerance when that
+        lengthens the stop. None when no flip does.
+
+        :returns: ``(corner or None, stops run)``
+        """
+        chain = self.chain
+        tau = np.asarray(config.brake_torques, dtype=float)
+        tol = np.asarray(config.brake_tolerance, dtype=float)
+        current = pset
+        best = _ratio(self.run(current, q, qdot, stiffness, delay, dt, limits), *limits)
+        tried = 1
+        changed = False
+        flips = [('brake', i) for i in range(len(tau)) if tol[i] > 0.0]
+        if config.payload_mass_tolerance > 0.0:
+            flips.append(('payload', -1))
+        if config.base_mass_tolerance > 0.0:
+            flips.append(('base', -1))
+        for kind, i in flips:
+            torques = current.torques.copy()
+            base_f, payload_f = current.base_factor, current.payload_factor
+            if kind == 'brake':
+                low, high = tau[i] * (1.0 - tol[i]), tau[i] * (1.0 + tol[i])
+                torques[i] = high if torques[i] <= low else low
+            elif kind == 'payload':
+                payload_f = 2.0 - payload_f
+            else:
+                base_f = 2.0 - base_f
+            bodies = chain.bodies(config.base, config.payload, base_f, payload_f,
+                                  current.com_shift)
+            trial = ParameterSet('', torques, bodies, base_f, payload_f, current.com_shift)
+            stop = self.run(trial, q, qdot, stiffness, delay, dt, limits)
+            tried += 1
+            ratio = _ratio(stop, *limits) if stop.stopped else math.inf
+            if ratio > best:
+                best, current, changed = ratio, trial, True
+        if not changed:
+            return None, tried
+        parts = []
+        if np.any(tol > 0.0):
+            signs = ''.join('+' if t > b else '-' for t, b in zip(current.torques, tau))
+            sizes = '/'.join(f'{100 * t:g}' for t in sorted(set(tol.tolist())))
+            parts.append(f'brakes {signs} {sizes} %')
+        if config.payload_mass_tolerance > 0.0:
+            parts.append(f'payload mass {100 * (current.payload_factor - 1.0):+g} %')
+        if config.base_mass_tolerance > 0.0:
+            parts.append(f'base mass {100 * (current.base_factor - 1.0):+g} %')
+        if config.payload_com_tolerance > 0.0:
+            parts.append('payload CoM ' + ', '.join(f'{c:+g}' for c in current.com_shift) +
+                         ' m')
+        return replace(current, label='; '.join(parts)), tried
 
 
 def _next_scale(history: List[Tuple[float, float]]) -> float:

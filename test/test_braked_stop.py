@@ -176,8 +176,9 @@ def test_the_error_bound_is_carried_into_the_stop():
 
 def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corner():
     # At the speed the worst corner allows, random parameter sets inside the declared box stop
-    # within the limit, by the same integration (the corner is the weakest brakes and heaviest
-    # bodies, and the payload-CoM corner of most kinetic energy).
+    # within the limit, by the same integration (the corner: from the weakest brakes and
+    # heaviest bodies, each brake and mass flipped to its other end where that stops longer,
+    # and the payload-CoM corner of most kinetic energy).
     tol = {'brake_torque_tolerance': [0.1], 'payload_mass_tolerance': 0.05,
            'base_mass_tolerance': 0.05, 'payload_com_tolerance': 0.2}
     governor = srms_governor(estimator='braked_stop', **tol)
@@ -188,7 +189,9 @@ def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corn
         state = governor.arm.state(q)
         qdot = damped_pinv(state.jacobian, 1e-6) @ np.eye(6)[axis]
         found = stopper.safe_scale(cfg, q, qdot)
-        assert found.scale > 0.0 and found.binding.startswith('brakes -10 %')
+        # the corner: each joint's brake at one end (a sign per joint), the masses at theirs
+        assert found.scale > 0.0 and found.binding.startswith('brakes ')
+        assert set(found.binding.split()[1]) <= {'+', '-'}
         worst = parameter_sets(stopper.chain, cfg, qdot, q)[0]
         for _ in range(12):
             bodies = stopper.chain.bodies(cfg.base, cfg.payload,

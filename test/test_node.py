@@ -115,7 +115,10 @@ def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
                 break
         values = probe.diagnostics[-1][3]
         assert values['estimator'] == 'braked_stop'
-        assert values['bound_by'] == 'brakes -10 %'
+        # one sign per joint: the end of its brake's tolerance that stops longest
+        assert values['bound_by'] == expected.estimate.bound_by
+        assert values['bound_by'].startswith('brakes ') and \
+            set(values['bound_by'].split()[1]) <= {'+', '-'}
         # diagnostics carry six significant digits
         assert float(values['stop_time_s']) == pytest.approx(expected.estimate.stop.time,
                                                              rel=1e-5)
