@@ -30,6 +30,8 @@ import math
 import numba
 import numpy as np
 
+from .kernels import svd_jacobi
+
 # how far an event function may end below zero and still count as on its event (relative)
 _EVENT_TOL = 1e-6
 # regula falsi passes to place an event inside a step
@@ -208,9 +210,10 @@ def _apply(m, h, inertia, vec, out):
 
 
 @numba.njit(cache=True)
-def _cholesky6(a, low):
-    """Fill ``low`` with the Cholesky factor of the 6 x 6 ``a``; return False if not definite."""
-    for i in range(6):
+def _cholesky(a, low):
+    """Fill ``low`` with the Cholesky factor of the small ``a``; return False if not definite."""
+    n = a.shape[0]
+    for i in range(n):
         for j in range(i + 1):
             s = a[i, j]
             for k in range(j):
@@ -285,7 +288,7 @@ def _dynamics(chain, bodies, q, qdot, work):
         for a in range(6):
             mbb[a, r] = col[a]
     low = work.low6
-    if not _cholesky6(mbb, low):
+    if not _cholesky(mbb, low):
         return False
     # zero momentum: the base's twist
     base = work.base
@@ -383,34 +386,11 @@ def solve_spd(a, b):
     """Solve ``a x = b`` for a small symmetric positive definite ``a`` (Cholesky; nan if not)."""
     n = a.shape[0]
     low = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = a[i, j]
-            for k in range(j):
-                s -= low[i, k] * low[j, k]
-            if i == j:
-                if s <= 0.0:
-                    return np.full(n, np.nan)
-                low[i, i] = math.sqrt(s)
-            else:
-                low[i, j] = s / low[j, j]
-    y = np.empty(n)
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= low[i, k] * y[k]
-        y[i] = s / low[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, n):
-            s -= low[k, i] * x[k]
-        x[i] = s / low[i, i]
+    if not _cholesky(a, low):
+        return np.full(n, np.nan)
+    x = b.copy()
+    _cholesky_solve(low, x)
     return x
-
-
-# ----------------------------------------------------------------------------------------
-# Coulomb brakes: which joints slip
 
 
 @numba.njit(cache=True)
@@ -725,45 +705,10 @@ def _spring_periods(h, stiffness, rigid):
     for a in range(m):
         for b in range(m):
             sub[a, b] /= math.sqrt(stiffness[idx[a]] * stiffness[idx[b]])
-    low, high = _symmetric_extremes(sub)
-    # 1 / omega^2 ranges over [low, high]
+    # symmetric positive definite: its singular values are its eigenvalues, 1 / omega^2
+    _, sing, _ = svd_jacobi(sub)
+    low, high = np.min(sing), np.max(sing)
     return 2.0 * math.pi * math.sqrt(low), 2.0 * math.pi * math.sqrt(high)
-
-
-@numba.njit(cache=True)
-def _symmetric_extremes(a):
-    """Return the smallest and largest eigenvalues of a small symmetric matrix (Jacobi)."""
-    m = a.shape[0]
-    w = a.copy()
-    for _ in range(50):
-        off = 0.0
-        for p in range(m - 1):
-            for r in range(p + 1, m):
-                off = max(off, abs(w[p, r]))
-        if off <= 1e-14 * max(np.abs(w).max(), 1e-300):
-            break
-        for p in range(m - 1):
-            for r in range(p + 1, m):
-                if w[p, r] == 0.0:
-                    continue
-                theta = (w[r, r] - w[p, p]) / (2.0 * w[p, r])
-                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
-                cs = 1.0 / math.sqrt(t * t + 1.0)
-                sn = t * cs
-                for k in range(m):
-                    x, z = w[k, p], w[k, r]
-                    w[k, p] = cs * x - sn * z
-                    w[k, r] = sn * x + cs * z
-                for k in range(m):
-                    x, z = w[p, k], w[r, k]
-                    w[p, k] = cs * x - sn * z
-                    w[r, k] = sn * x + cs * z
-    lo = math.inf
-    hi = -math.inf
-    for k in range(m):
-        lo = min(lo, w[k, k])
-        hi = max(hi, w[k, k])
-    return lo, hi
 
 
 @numba.njit(cache=True)
