@@ -189,7 +189,6 @@ class FloatingChain:
         self.model = model
         self.base_placement = base_frame.placement
         self.tool_placement = tool.placement
-        self.tool_body = int(tool.parentJoint - 1)
         # the URDF's own masses, each in its joint frame (the root link's in the base body's)
         self._mass = np.zeros(nb)
         self._moment = np.zeros((nb, 3))
@@ -211,9 +210,9 @@ class FloatingChain:
         :param com_shift: shift of the payload's CoM, tool frame [m]
         """
         mass, moment, inertia = self._mass.copy(), self._moment.copy(), self._inertia.copy()
+        carried = _placed(payload, self.tool_placement, payload_factor, com_shift)
         for body, added in ((0, _placed(base, self.base_placement, base_factor)),
-                            (self.tool_body, _placed(payload, self.tool_placement,
-                                                     payload_factor, com_shift))):
+                            (self.chain.tool_body, carried)):
             mass[body] += added[0]
             moment[body] += added[1]
             inertia[body] += added[2]

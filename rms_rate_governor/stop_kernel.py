@@ -120,21 +120,6 @@ def _kinematics(chain, q, work):
 
 
 @numba.njit(cache=True)
-def kinematics(chain, q):
-    """
-    Return the bodies' rotations and origins in the base body's frame and the joint axes.
-
-    :param chain: a :class:`braked_stop.Chain`
-    :param q: joint positions, ``joint_names`` order
-    :returns: ``rot`` (N+1 x 3 x 3), ``pos`` (N+1 x 3) and the motion subspaces ``sub``
-        (N+1 x 6, ``[w; v]`` at the base origin; row 0 unused)
-    """
-    work = workspace(chain.parent.shape[0])
-    _kinematics(chain, q, work)
-    return work.rot, work.pos, work.sub
-
-
-@numba.njit(cache=True)
 def _tool_pose(chain, work):
     """Return the tool frame's origin and rotation from filled kinematics."""
     b = chain.tool_body

@@ -94,9 +94,20 @@ def test_set_parameters_accepted_and_rejected(context):
         node.destroy_node()
 
 
+def next_diagnostics(probe, command, tries=60):
+    """Command every 50 ms until a new /diagnostics message arrives; return the newest."""
+    seen = len(probe.diagnostics)
+    for _ in range(tries):
+        probe.command(command)
+        probe.spin_for(0.05)
+        if len(probe.diagnostics) > seen:
+            break
+    return probe.diagnostics[-1]
+
+
 def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
-    # braked_stop with a declared brake tolerance: the speed is vouched for at the weakest
-    # brakes, and /diagnostics says so, with the estimator and the vouching stop's length
+    # braked_stop with a declared brake tolerance: the speed is vouched for at the box's worst
+    # corner, and /diagnostics names it, with the estimator and the vouching stop's length
     node = make_node(context, mode='proportional', brake_torque_tolerance=[0.1])
     probe = Probe(context)
     probe.executor.add_node(node)
@@ -107,13 +118,7 @@ def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
         expected = srms_governor(mode='proportional', brake_torque_tolerance=[0.1]).step(
             CONFIG_1, [0.5, 0, 0, 0, 0, 0])
         np.testing.assert_allclose(out, expected.twist, rtol=1e-9, atol=1e-15)
-        seen = len(probe.diagnostics)
-        for _ in range(60):
-            probe.command([0.5, 0, 0, 0, 0, 0])
-            probe.spin_for(0.05)
-            if len(probe.diagnostics) > seen:
-                break
-        values = probe.diagnostics[-1][3]
+        values = next_diagnostics(probe, [0.5, 0, 0, 0, 0, 0])[3]
         assert values['estimator'] == 'braked_stop'
         # one sign per joint: the end of its brake's tolerance that stops longest
         assert values['bound_by'] == expected.estimate.bound_by
@@ -148,13 +153,7 @@ def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
         out2 = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
         assert out2[0] == pytest.approx(2.0 * out[0], rel=1e-9)
         # Diagnostics carry the numbers (the next periodic message, after the change).
-        seen = len(probe.diagnostics)
-        for _ in range(60):
-            probe.command([0.5, 0, 0, 0, 0, 0])
-            probe.spin_for(0.05)
-            if len(probe.diagnostics) > seen:
-                break
-        level, message, values = probe.diagnostics[-1][1:]
+        level, message, values = next_diagnostics(probe, [0.5, 0, 0, 0, 0, 0])[1:]
         assert level == 0 and values['mode'] == 'proportional'
         assert float(values['v_max_m_s']) == pytest.approx(2.0 * expected.v_max, rel=1e-4)
         assert math.isnan(float(values['w_max_rad_s']))
