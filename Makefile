@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS := $(VENV)/.deps-installed
 STAMP := $(VENV)/.installed
-SOURCES := $(wildcard rms_rate_governor/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/*)
+SOURCES := $(wildcard rms_rate_governor/*.py rms_rate_governor/*/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: venv demo test bench lint clean
@@ -25,7 +25,7 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 		--force-reinstall .
 	rm -rf build *.egg-info
 	# compile the numba kernels into the installed package's cache (-P: not the source tree)
-	$(PY) -P -m rms_rate_governor.warm
+	$(PY) -P -m rms_rate_governor.core.warm
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -34,11 +34,12 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
-# Benchmarks (#6): minutes of machine time; prints tables and writes bench/results.json.
+# Benchmarks: minutes of machine time; prints tables and writes bench/results.json.
 bench: $(STAMP)
 	$(PY) bench/run_all.py --out bench/results.json
 
 lint: $(STAMP)
+	$(VENV)/bin/lint-imports
 	$(VENV)/bin/ament_flake8 rms_rate_governor test launch bench setup.py
 	$(VENV)/bin/ament_pep257 rms_rate_governor test launch bench
 

@@ -28,13 +28,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'rate_governor = rms_rate_governor.node:main',
-            'rms_rate_limit = rms_rate_governor.cli:main',
-            'rms_governor_demo = rms_rate_governor.demo:main',
-            'rms_bag_replay = rms_rate_governor.replay:main',
-            'rms_bag_report = rms_rate_governor.report:main',
-            'rms_make_bags = rms_rate_governor.bag_gen:main',
-            'rms_brake_sim = rms_rate_governor.sim_cli:main',
+            'rate_governor = rms_rate_governor.ros.node:main',
+            'rms_rate_limit = rms_rate_governor.tools.rate_limit:main',
+            'rms_governor_demo = rms_rate_governor.tools.demo:main',
+            'rms_bag_replay = rms_rate_governor.bags.replay:main',
+            'rms_bag_report = rms_rate_governor.bags.report:main',
+            'rms_make_bags = rms_rate_governor.bags.generate:main',
+            'rms_brake_sim = rms_rate_governor.sim.campaign:main',
         ],
     },
 )

@@ -16,9 +16,9 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
-from rms_rate_governor.node import RateGovernorNode
-from rms_rate_governor.params import load_yaml_parameters
-from rms_rate_governor.resources import data_path
+from rms_rate_governor.core.params import load_yaml_parameters
+from rms_rate_governor.core.resources import data_path
+from rms_rate_governor.ros.node import RateGovernorNode
 from sensor_msgs.msg import JointState
 
 # the paper's configuration 2 [rad]

@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from rms_rate_governor.governor import build_governor
-from rms_rate_governor.params import build_config, load_yaml_parameters
-from rms_rate_governor.resources import data_path
+from rms_rate_governor.core.governor import build_governor
+from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.core.resources import data_path
 
 
 def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):

@@ -16,7 +16,7 @@ from launch_ros.actions import Node
 
 def governor_node(context, **extra):
     """Return the rate_governor Node action for the launch arguments in ``context``."""
-    from rms_rate_governor.launch_support import governor_overrides
+    from rms_rate_governor.ros.launch_support import governor_overrides
 
     config = LaunchConfiguration('config').perform(context)
     overrides = governor_overrides(LaunchConfiguration('mode').perform(context),

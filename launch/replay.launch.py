@@ -32,7 +32,7 @@ def _load_governor_launch():
 
 
 def _actions(context):
-    from rms_rate_governor.launch_support import replay_arguments
+    from rms_rate_governor.ros.launch_support import replay_arguments
 
     governor_launch = _load_governor_launch()
     namespace = LaunchConfiguration('namespace').perform(context)

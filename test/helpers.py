@@ -8,9 +8,9 @@ import time
 import numpy as np
 
 # the installed executable next to this Python, or on PATH
-from rms_rate_governor.demo import executable as venv_executable  # noqa: F401
-from rms_rate_governor.governor import build_governor
-from rms_rate_governor.params import build_config, load_yaml_parameters
+from rms_rate_governor.core.governor import build_governor
+from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.tools.demo import executable as venv_executable  # noqa: F401
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG_32K = os.path.join(REPO, 'config', 'srms_32k.yaml')

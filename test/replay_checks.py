@@ -4,9 +4,9 @@ import bisect
 
 import numpy as np
 
-from rms_rate_governor.governor import Governor
-from rms_rate_governor.rate_limit import damped_pinv
-from rms_rate_governor.report import command_pairs
+from rms_rate_governor.bags.report import command_pairs
+from rms_rate_governor.core.governor import Governor
+from rms_rate_governor.core.kernels import damped_pinv
 
 
 def pairs(data):

@@ -6,9 +6,9 @@ import os
 from mcap.reader import make_reader
 import numpy as np
 import pytest
-from rms_rate_governor import bag_gen
-from rms_rate_governor.bags import bag_topics, BagWriter, deserialize, read_bag
-from rms_rate_governor.report import load
+from rms_rate_governor.bags import generate as bag_gen
+from rms_rate_governor.bags.report import load
+from rms_rate_governor.bags.rosbag import bag_topics, BagWriter, deserialize, read_bag
 import yaml
 
 BAGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'bags')
@@ -136,7 +136,7 @@ def test_faults_content():
 
 def test_sqlite3_bags_are_read_too(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rms_rate_governor.bags import TYPESTORE
+    from rms_rate_governor.bags.rosbag import TYPESTORE
 
     path = tmp_path / 'sqlite_bag'
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3)

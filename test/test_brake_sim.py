@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from rms_rate_governor.brake_sim import BrakeSim, SimOptions
-from rms_rate_governor.governor import urdf_text
-from rms_rate_governor.params import build_config
-from rms_rate_governor.sim_cli import _sim, campaign_cases, draw_true_parameters, \
+from rms_rate_governor.core.governor import urdf_text
+from rms_rate_governor.core.params import build_config
+from rms_rate_governor.sim.brake_sim import BrakeSim, SimOptions
+from rms_rate_governor.sim.campaign import _sim, campaign_cases, draw_true_parameters, \
     paper_cases, parser, random_cases, run_case, summarize, with_true_parameters
 
 FT = 0.3048

@@ -7,14 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rms_rate_governor import sim_cli, stop_kernel
-from rms_rate_governor.brake_sim import BrakeSim, SimOptions
-from rms_rate_governor.braked_stop import BrakedStop, FloatingChain, parameter_sets
-from rms_rate_governor.governor import build_governor, urdf_text
-from rms_rate_governor.mass import MassProperties
-from rms_rate_governor.model import ArmModel
-from rms_rate_governor.params import build_config
-from rms_rate_governor.rate_limit import damped_pinv
+from rms_rate_governor.core import stop_kernel
+from rms_rate_governor.core.braked_stop import BrakedStop, FloatingChain, parameter_sets
+from rms_rate_governor.core.governor import build_governor, urdf_text
+from rms_rate_governor.core.kernels import damped_pinv
+from rms_rate_governor.core.mass import MassProperties
+from rms_rate_governor.core.model import ArmModel
+from rms_rate_governor.core.params import build_config
+from rms_rate_governor.sim import campaign as sim_cli
+from rms_rate_governor.sim.brake_sim import BrakeSim, SimOptions
 
 
 def _pinocchio_reduction(chain, governor, q, qdot):
@@ -76,8 +77,8 @@ def test_one_joint_stops_as_by_hand():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate = 0.3
     distance, angle, time, events, status, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1), 0.0, 1.0, 1e-8,
-        1.0, 10000, math.inf, math.inf)
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1),
+        stop_kernel.StopSettings(0.0, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf))
     assert status == stop_kernel.STOPPED and events == 1
     assert time == pytest.approx(5.0 * rate / 20.0, rel=1e-9)
     assert angle == pytest.approx(5.0 * rate ** 2 / 40.0, rel=1e-9)
@@ -87,8 +88,8 @@ def test_brake_delay_coasts_then_stops():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate, delay = 0.3, 0.5
     _, angle, time, _, status, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1), delay, 1.0, 1e-8,
-        1.0, 10000, math.inf, math.inf)
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1),
+        stop_kernel.StopSettings(delay, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf))
     assert status == stop_kernel.STOPPED
     assert time == pytest.approx(delay + 5.0 * rate / 20.0, rel=1e-9)
     assert angle == pytest.approx(rate * delay + 5.0 * rate ** 2 / 40.0, rel=1e-9)
@@ -102,8 +103,8 @@ def test_a_spring_winds_up_then_rings_within_its_energy():
     k, rate = 2000.0, 0.3
     rigid = 5.0 * rate ** 2 / 40.0
     _, angle, time, _, status, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.array([k]), 0.0, 1.0, 1e-9,
-        1.0, 200000, math.inf, math.inf)
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.array([k]),
+        stop_kernel.StopSettings(0.0, 1.0, 1e-9, 1.0, 200000, math.inf, math.inf))
     assert status == stop_kernel.STOPPED
     assert angle == pytest.approx(rigid + 20.0 / (2 * k), rel=1e-6)
 

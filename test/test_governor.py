@@ -9,9 +9,8 @@ from helpers import chain_urdf, CONFIG_1, CONFIG_2, random_reachable, SRMS_JOINT
 import numpy as np
 import pytest
 
-from rms_rate_governor import kernels
-from rms_rate_governor.governor import ERROR, JointStateMonitor, OK, pack_parameters, WARN
-from rms_rate_governor.rate_limit import damped_pinv
+from rms_rate_governor.core import kernels
+from rms_rate_governor.core.governor import ERROR, JointStateMonitor, OK, WARN
 
 
 UNIT_X = np.array([1.0, 0, 0, 0, 0, 0])
@@ -30,7 +29,7 @@ def srms_governor(**overrides):
 
 def allowed_along(gov, q, twist):
     state = gov.arm.state(q)
-    return gov.allowed(state, damped_pinv(state.jacobian, gov.config.singularity_damping),
+    return gov.allowed(state, kernels.damped_pinv(state.jacobian, gov.config.singularity_damping),
                        np.asarray(twist, dtype=float))
 
 
@@ -142,7 +141,7 @@ def test_caps_bound_the_output():
     gov = srms_governor(mode='clip')
     out = gov.step(CONFIG_2, [0, 0, 0, 0.05, 0, 0])          # roll: joint-rate bound
     assert out.binding == 'joint_rate'
-    rates = np.abs(damped_pinv(gov.arm.state(CONFIG_2).jacobian, 1e-6) @ out.twist)
+    rates = np.abs(kernels.damped_pinv(gov.arm.state(CONFIG_2).jacobian, 1e-6) @ out.twist)
     assert np.max(rates / gov.config.joint_rate_limits) == pytest.approx(1.0, rel=1e-9)
 
 
@@ -203,9 +202,9 @@ def test_joint_state_monitor():
 
 def chain_governor(joints, **overrides):
     """Return a governor for an inline chain with every per-joint array sized to it."""
-    from rms_rate_governor.governor import Governor
-    from rms_rate_governor.model import ArmModel
-    from rms_rate_governor.params import build_config
+    from rms_rate_governor.core.governor import Governor
+    from rms_rate_governor.core.model import ArmModel
+    from rms_rate_governor.core.params import build_config
 
     n = len(joints)
     names = [f'j{k}' for k in range(n)]
@@ -252,45 +251,22 @@ def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
 
 
 def test_an_estimator_without_a_finite_speed_gives_zero():
-    # Whatever goes wrong inside an estimator, a speed that is not finite is never published:
-    # neither by the compiled step (its packed margin made non-finite behind the validation's
-    # back) nor by the Python one.
+    # Whatever goes wrong inside an estimator, a speed that is not finite is never published.
     gov = srms_governor(mode='proportional')
-    gov._packed, gov._packed_for = pack_parameters(gov.config), gov.config
-    for bad in (math.inf, math.nan):
-        gov._packed[kernels.P_MARGIN] = bad
-        out = gov._compiled_step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
-        assert out.level == ERROR and not out.twist.any()
-        assert f'paper gave no finite speed ({bad!r})' == out.reason
     for bad in (math.inf, math.nan):
         gov._paper_scale = lambda *args, bad=bad: (bad, '')
-        out = gov._step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        out = gov.step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
         assert out.level == ERROR and not out.twist.any()
         assert f'paper gave no finite speed ({bad!r})' == out.reason
 
 
-def _same(fast, ref, context):
-    assert (fast.level, fast.reason, fast.binding) == (ref.level, ref.reason, ref.binding), \
-        context
-    for name in ('twist', 'max_safe', 'scale', 'v_max', 'w_max'):
-        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12,
-                                   atol=1e-15, err_msg=f'{name} {context}')
-    if ref.estimate is None:
-        assert fast.estimate is None, context
-        return
-    for name in ('joint_rates', 'residual', 'brake', 'wrench', 'f_max', 't_max',
-                 'inertia_base', 'inertia_payload', 't_end_linear', 't_end_angular', 'v_max',
-                 'w_max', 'scale_limit'):
-        np.testing.assert_allclose(getattr(fast.estimate, name), getattr(ref.estimate, name),
-                                   rtol=1e-12, atol=1e-15, err_msg=f'estimate.{name} {context}')
-
-
-def test_the_compiled_step_equals_the_python_step():
-    # kernels.paper_step is Governor._step compiled for the paper's estimator: the same outputs,
-    # levels and reasons. Random configurations anywhere within the limits, one in four with
-    # the wrist singular (yaw at +-90 deg) and half of those commanded along the lost direction;
-    # sticks from released to past full scale; brake delay, margin, tight joint-rate limits and
-    # tight caps in some runs; every mode.
+def test_every_outcome_of_the_law_keeps_its_promises():
+    # Random configurations anywhere within the limits, one in four with the wrist singular
+    # (yaw at +-90 deg) and half of those commanded along the lost direction; sticks from
+    # released to past full scale; brake delay, margin, tight joint-rate limits and tight caps
+    # in some runs; every mode. Each outcome: an ERROR or a released stick is zero; any other
+    # output keeps each part's direction and is no faster than its own max_safe twist, which
+    # lies along it; a WARN is below what the mode asked for.
     rng = np.random.default_rng(5)
     reasons = collections.Counter()
     for mode, overrides in itertools.product(
@@ -307,12 +283,17 @@ def test_the_compiled_step_equals_the_python_step():
                 if k % 8 == 0:
                     lost = np.linalg.svd(gov.arm.state(q).jacobian)[0][:, -1]
                     cmd = 0.5 * lost / np.max(np.abs(lost)) * full
-            ref = gov._step(q, cmd)
-            context = f'{mode} {overrides} run {k}: q={q.tolist()} cmd={cmd.tolist()}'
-            _same(gov._compiled_step(q, cmd), ref, context)
-            _same(gov.step(q, cmd), ref, context)
-            reasons[ref.reason.split(' (')[0]] += 1
-    # every kind of output was compared
+            out = gov.step(q, cmd)
+            reasons[out.reason.split(' (')[0]] += 1
+            if out.level == ERROR or out.reason == 'no motion commanded':
+                assert not out.twist.any(), out.reason
+                continue
+            # the stick modes follow the deflections, each clipped to [-1, 1]
+            parallel_part(out.twist, cmd if mode == 'clip' else np.clip(cmd / full, -1.0, 1.0))
+            parallel_part(out.max_safe, out.twist)
+            assert np.linalg.norm(out.twist) <= np.linalg.norm(out.max_safe) * (1 + 1e-12)
+            assert out.scale < 1.0 if out.level == WARN else out.scale > 1.0 - 1e-9, out.reason
+    # every kind of outcome was met
     for kind in ('within limits', 'no motion commanded', 'limited by estimator',
                  'limited by joint_rate', 'limited by linear_cap', 'limited by angular_cap',
                  'direction not reachable at this configuration',

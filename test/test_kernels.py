@@ -1,4 +1,4 @@
-"""The compiled kernels against the readable numpy formulas they replace on the command path."""
+"""The compiled kernels against independent numpy oracles written here, in the test."""
 
 import json
 import subprocess
@@ -8,8 +8,48 @@ from helpers import CONFIG_2, random_reachable, REPO, srms_governor
 import numpy as np
 import pytest
 
-from rms_rate_governor import kernels
-from rms_rate_governor.rate_limit import damped_pinv, estimate
+from rms_rate_governor.core import kernels
+
+
+def damped_pinv(jac, damping):
+    """Oracle: ``V diag(s / (s^2 + damping^2)) U^T`` through numpy's SVD."""
+    u, s, vt = np.linalg.svd(jac, full_matrices=False)
+    return (vt.T * (s / (s * s + damping * damping))) @ u.T
+
+
+def estimate(state, xi, torques, base, payload, d, a, jinv):
+    """Oracle: the paper's section II in numpy, with the mass module's parallel axes."""
+    qdot = jinv @ xi
+    residual = np.linalg.norm(state.jacobian @ qdot - xi) / np.linalg.norm(xi)
+    signs = np.sign(qdot)
+    signs[np.abs(qdot) <= 1e-9 * np.max(np.abs(qdot))] = 0.0
+    brake = -torques * signs
+    wrench = jinv.T @ brake
+    out = {'joint_rates': qdot, 'residual': residual, 'brake': brake, 'wrench': wrench}
+    out.update(dict.fromkeys(('f_max', 't_max', 'inertia_base', 'inertia_payload',
+                              't_end_linear', 't_end_angular', 'v_max', 'w_max'), np.nan))
+
+    def ramp(load, limit, m1, m2):
+        if not load > 0.0:
+            return 0.0, np.nan
+        t_end = np.sqrt(3.0 * limit * m1 * m2 / ((m1 + m2) * load))
+        return 0.5 * load * t_end * (1.0 / m1 + 1.0 / m2), t_end
+
+    v, w = xi[:3], xi[3:]
+    if np.linalg.norm(v) > 0.0:
+        out['f_max'] = -wrench[:3] @ v / np.linalg.norm(v)
+        out['v_max'], t_end = ramp(out['f_max'], d, base.mass, payload.mass)
+        out['t_end_linear'] = t_end if out['v_max'] > 0.0 else np.nan
+    if np.linalg.norm(w) > 0.0:
+        w_hat = w / np.linalg.norm(w)
+        out['t_max'] = -wrench[3:] @ w_hat
+        out['inertia_base'] = base.inertia_about(state.tip_in_base,
+                                                 state.rot_base_command @ w_hat)
+        out['inertia_payload'] = payload.inertia_about(np.zeros(3),
+                                                       state.rot_tool_command @ w_hat)
+        out['w_max'], t_end = ramp(out['t_max'], a, out['inertia_base'], out['inertia_payload'])
+        out['t_end_angular'] = t_end if out['w_max'] > 0.0 else np.nan
+    return out
 
 
 @pytest.mark.parametrize('shape', [(6, 6), (6, 7), (6, 5), (3, 6)])
@@ -29,7 +69,7 @@ def test_damped_pinv_equals_the_svd_one(shape):
                                        atol=1e-9 * np.max(np.abs(expected)))
 
 
-def test_the_governors_estimate_equals_the_numpy_estimator():
+def test_the_governors_estimate_equals_the_numpy_oracle():
     governor = srms_governor(estimator='paper')
     cfg = governor.config
     rng = np.random.default_rng(11)
@@ -42,13 +82,14 @@ def test_the_governors_estimate_equals_the_numpy_estimator():
             direction[0] = 1.0
         fast = governor.allowed(state, jinv, direction).estimate
         ref = estimate(state, direction, cfg.brake_torques, cfg.base, cfg.payload,
-                       cfg.stop_distance, cfg.stop_angle, cfg.singularity_damping, jinv)
-        np.testing.assert_allclose(fast.joint_rates, ref.joint_rates, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(fast.wrench, ref.wrench, rtol=1e-10, atol=1e-9)
-        np.testing.assert_array_equal(fast.brake, ref.brake)
+                       cfg.stop_distance, cfg.stop_angle, jinv)
+        np.testing.assert_allclose(fast.joint_rates, ref['joint_rates'], rtol=1e-12,
+                                   atol=1e-15)
+        np.testing.assert_allclose(fast.wrench, ref['wrench'], rtol=1e-10, atol=1e-9)
+        np.testing.assert_array_equal(fast.brake, ref['brake'])
         for name in ('residual', 'f_max', 't_max', 'inertia_base', 'inertia_payload',
                      't_end_linear', 't_end_angular', 'v_max', 'w_max'):
-            np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-10,
+            np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=1e-10,
                                        atol=1e-12, err_msg=name)
 
 
@@ -71,8 +112,9 @@ import json, math, sys
 import numpy as np
 sys.path.insert(0, 'test')
 from helpers import srms_governor
-from rms_rate_governor import kernels, stop_kernel
-from rms_rate_governor.governor import JointStateMonitor
+from rms_rate_governor.core import kernels
+from rms_rate_governor.core import stop_kernel
+from rms_rate_governor.core.governor import JointStateMonitor
 
 
 def loaded():

@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-from rms_rate_governor import launch_support
-from rms_rate_governor.replay import build_parser, parse_remaps
+from rms_rate_governor.bags.replay import build_parser, parse_remaps
+from rms_rate_governor.ros import launch_support
 
 LAUNCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'launch')
 
@@ -40,7 +40,7 @@ def _calls(path):
     with open(path, encoding='utf-8') as stream:
         tree = ast.parse(stream.read(), path)
     imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-                and node.module == 'rms_rate_governor.launch_support' for alias in node.names}
+                and node.module == 'rms_rate_governor.ros.launch_support' for alias in node.names}
     functions = {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
     return tree, imported, functions
 

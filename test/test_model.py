@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rms_rate_governor.model import ArmModel, ModelError
-from rms_rate_governor.resources import data_path
+from rms_rate_governor.core.model import ArmModel, ModelError
+from rms_rate_governor.core.resources import data_path
 
 
 SRMS = open(data_path('urdf', 'srms.urdf')).read()

@@ -11,8 +11,8 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
-from rms_rate_governor.node import RateGovernorNode
-from rms_rate_governor.params import ParameterError
+from rms_rate_governor.core.params import ParameterError
+from rms_rate_governor.ros.node import RateGovernorNode
 
 
 @pytest.fixture

@@ -8,8 +8,9 @@ from helpers import venv_executable
 import numpy as np
 import pytest
 
-from rms_rate_governor.cli import PAPER_CONFIGS, PAPER_NEW, paper_rows
-from rms_rate_governor.params import FT
+from rms_rate_governor.core.paper_tables import PAPER_CONFIGS, PAPER_NEW
+from rms_rate_governor.core.params import FT
+from rms_rate_governor.tools.rate_limit import paper_rows
 
 
 ROWS = paper_rows('paper')

@@ -1,12 +1,12 @@
-"""The parameter contract, the config files and the README's parameter table."""
+"""The parameter contract, the config files, and the generated parameter page and README table."""
 
 import math
 import os
 
 import pytest
 
-from rms_rate_governor.params import build_config, cylinder_payload, defaults, LBM, \
-    load_yaml_parameters, markdown_table, ParameterError, PARAMETERS, SPECS
+from rms_rate_governor.core.params import build_config, cylinder_payload, defaults, FIRST, \
+    first_table, LBM, load_yaml_parameters, ParameterError, PARAMETERS, parameters_page, SPECS
 
 PAYLOAD_LBM = {'32k': 32000.0, '100k': 100000.0, '250k': 250000.0}
 OLD_LIMITS = {'32k': (0.153, 0.498), '100k': (0.100, 0.284), '250k': (0.071, 0.180)}
@@ -62,9 +62,15 @@ def test_invalid_values_are_rejected_with_a_reason(change, message):
         build_config(change)
 
 
-def test_readme_parameter_table_is_the_contract(repo):
+def test_parameter_page_and_readme_table_are_the_contract(repo):
+    with open(os.path.join(repo, 'docs', 'parameters.md'), encoding='utf-8') as stream:
+        page = stream.read()
+    assert page == parameters_page(), \
+        'regenerate: .venv/bin/python -m rms_rate_governor.core.params > docs/parameters.md'
+    for name in SPECS:
+        assert f'| `{name}` |' in page
     with open(os.path.join(repo, 'README.md'), encoding='utf-8') as stream:
         readme = stream.read()
-    assert markdown_table() in readme, 'regenerate: python -m rms_rate_governor.params'
-    for name in SPECS:
-        assert f'`{name}`' in readme
+    assert first_table() in readme, \
+        'regenerate: .venv/bin/python -m rms_rate_governor.core.params --first'
+    assert len(FIRST) == 10 and set(FIRST) <= set(SPECS)

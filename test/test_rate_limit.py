@@ -1,4 +1,4 @@
-"""The paper's formulas, checked against hand computation."""
+"""The paper's formulas (the compiled estimator), checked against hand computation."""
 
 import math
 
@@ -6,10 +6,18 @@ from helpers import chain_urdf
 import numpy as np
 import pytest
 
-from rms_rate_governor.mass import MassProperties, MassPropertiesError, reduced
-from rms_rate_governor.model import ArmModel
-from rms_rate_governor.rate_limit import brake_vector, damped_pinv, estimate, \
-    ramp_safe_speed, ramp_stop_time
+from rms_rate_governor.core.kernels import brake_vector, damped_pinv, ramp_speed
+from rms_rate_governor.core.mass import MassProperties, MassPropertiesError, reduced
+from rms_rate_governor.core.model import ArmModel
+from rms_rate_governor.core.paper import estimate, SIGN_ZERO_RELATIVE
+
+
+def ramp_stop_time(load, limit, m1, m2):
+    return ramp_speed(load, limit, m1, m2)[1]
+
+
+def ramp_safe_speed(load, limit, m1, m2):
+    return ramp_speed(load, limit, m1, m2)[0]
 
 
 # A "Cartesian" arm: three prismatic joints along x, y, z, then three revolute joints about
@@ -61,7 +69,7 @@ def test_speed_is_zero_when_the_load_does_not_resist():
 
 def test_brake_vector_signs():
     tau = np.array([10.0, 20.0, 30.0, 40.0])
-    b = brake_vector(tau, np.array([0.5, -2.0, 0.0, 1e-12]))
+    b = brake_vector(tau, np.array([0.5, -2.0, 0.0, 1e-12]), SIGN_ZERO_RELATIVE)
     # 1e-12 is below 1e-9 of the largest rate: counted as zero.
     assert b.tolist() == [-10.0, 20.0, 0.0, 0.0]
 

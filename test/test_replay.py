@@ -19,9 +19,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from replay_checks import change_effect, matches, mode_law_violations, pairs, \
     recomputed_safe
-from rms_rate_governor import bag_gen
-from rms_rate_governor.launch_support import replay_arguments
-from rms_rate_governor.report import analyse, command_pairs, load
+from rms_rate_governor.bags import generate as bag_gen
+from rms_rate_governor.bags.report import analyse, command_pairs, load
+from rms_rate_governor.ros.launch_support import replay_arguments
 from rosgraph_msgs.msg import Clock
 
 BAGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'bags')
@@ -238,7 +238,7 @@ def test_faults_burst_survived(faults):
 
 def test_sqlite3_bag_replays(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rms_rate_governor.bags import read_bag, TYPESTORE
+    from rms_rate_governor.bags.rosbag import read_bag, TYPESTORE
 
     bag = tmp_path / 'session_head_sqlite3'
     writer = Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3)

@@ -30,9 +30,9 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from rms_rate_governor import bag_gen  # noqa: E402, I100
-from rms_rate_governor.governor import build_governor  # noqa: E402
-from rms_rate_governor.params import build_config, load_yaml_parameters  # noqa: E402
-from rms_rate_governor.report import analyse, load  # noqa: E402
+from rms_rate_governor.bags.report import analyse, load  # noqa: E402
+from rms_rate_governor.core.governor import build_governor  # noqa: E402
+from rms_rate_governor.core.params import build_config, load_yaml_parameters  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 if HERE not in sys.path:

@@ -22,6 +22,8 @@ breaking loose, a spring reaching its slip torque), each located by regula falsi
 measures the tool's largest excursion relative to the base with the exact kinematics at every
 step end and at each step's middle (cubic Hermite), and ends when every brake holds and, with
 springs, one period of the slowest spring mode has passed after that.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from collections import namedtuple
@@ -696,9 +698,16 @@ def _spring_periods(h, stiffness, rigid):
     return 2.0 * math.pi * math.sqrt(low), 2.0 * math.pi * math.sqrt(high)
 
 
+# How to integrate one stop (see braked_stop's parameters of the same names), and what came of
+# it; braked_stop.BrakedStop.run fills the one and reads the other.
+StopSettings = namedtuple('StopSettings', ('delay', 'time_scale', 'tol', 'coarseness',
+                                           'max_steps', 'max_distance', 'max_angle'))
+StopResult = namedtuple('StopResult', ('distance', 'angle', 'time', 'events', 'status',
+                                       'steps'))
+
+
 @numba.njit(cache=True)
-def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol, coarseness,
-                max_steps, max_distance, max_angle):
+def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
     """
     Integrate the coast for ``delay`` and the braked stop from ``q0, qdot0``.
 
@@ -712,6 +721,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
     :param qdot0: joint rates at the stop decision [rad/s or m/s]
     :param tau: brake slip torques [N m]
     :param stiffness: joint stiffness, 0 for a rigid joint [N m/rad]
+    :param settings: a :class:`StopSettings` of the following
     :param delay: time from the decision to brake engagement [s]
     :param time_scale: the expected length of the stop [s]; no step is longer than a quarter
         of it (with springs, than a twentieth of the fastest mode's period)
@@ -721,11 +731,13 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
     :param max_steps: steps before giving up
     :param max_distance: a travel at which to give up: the stop is known to be too long [m]
     :param max_angle: likewise, a rotation [rad]
-    :returns: ``(distance, angle, time, events, status, steps)``: the largest tool excursion
+    :returns: a :class:`StopResult` ``(distance, angle, time, events, status, steps)``: the
+        largest tool excursion
         relative to the base [m, rad], the time until every brake held [s], and how it ended:
         :data:`STOPPED`, :data:`OUT_OF_STEPS`, :data:`NO_PHASE` (no Coulomb-consistent choice or a
         singular inertia) or :data:`TOO_FAR`
     """
+    delay, time_scale, tol, coarseness, max_steps, max_distance, max_angle = settings
     n = tau.shape[0]
     work = workspace(chain.parent.shape[0])
     rigid = stiffness <= 0.0
@@ -754,14 +766,14 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
     instant = 0
     if not np.all(rigid):
         if not _dynamics(chain, bodies, q0, qdot0, work):
-            return distance, angle, t, events, NO_PHASE, steps
+            return StopResult(distance, angle, t, events, NO_PHASE, steps)
         fast, slow = _spring_periods(work.h, stiffness, rigid)
         dt_max = min(dt_max, coarseness * fast / 20.0)
         window = slow
     if braking:
         slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness, rigid)
         if not ok:
-            return distance, angle, t, events, NO_PHASE, steps
+            return StopResult(distance, angle, t, events, NO_PHASE, steps)
     h = dt_max / 8.0
     k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs,
                            braking)
@@ -771,11 +783,11 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
             if held_since < 0.0:
                 held_since = t
             if t - held_since >= window:
-                return distance, angle, held_since, events, STOPPED, steps
+                return StopResult(distance, angle, held_since, events, STOPPED, steps)
         else:
             held_since = -1.0
         if not np.all(np.isfinite(k1)):
-            return distance, angle, t, events, NO_PHASE, steps
+            return StopResult(distance, angle, t, events, NO_PHASE, steps)
         step = min(h, dt_max, coarseness * _EVENT_REACH * _time_to_event(
             k1, y, n, tau, stiffness, rigid, slipping, signs))
         if not braking:
@@ -806,7 +818,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
             distance = max(distance, dist)
             angle = max(angle, ang)
         if distance > max_distance or angle > max_angle:
-            return distance, angle, t, events, TOO_FAR, steps
+            return StopResult(distance, angle, t, events, TOO_FAR, steps)
         y = y1
         k1, hold = k_end, hold_end
         t += step
@@ -816,7 +828,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
                 slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness,
                                                      rigid)
                 if not ok:
-                    return distance, angle, t, events, NO_PHASE, steps
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
                 k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid,
                                        slipping, signs, braking)
             continue
@@ -825,18 +837,18 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
             instant = instant + 1 if step <= 1e-12 * time_scale else 0
             if instant > _ZENO:
                 # events without time passing: no stop can be vouched for
-                return distance, angle, t, events, NO_PHASE, steps
+                return StopResult(distance, angle, t, events, NO_PHASE, steps)
             if rigid[hit]:
                 breaking = -1 if slipping[hit] else hit
                 if slipping[hit]:
                     y[n + hit] = 0.0
                     slipping[hit] = False
                 if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
-                    return distance, angle, t, events, NO_PHASE, steps
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
                 slipping, signs, ok = _phase(work.h, work.c, tau, stiffness, y[2 * n:], rigid,
                                              slipping, signs, breaking)
                 if not ok:
-                    return distance, angle, t, events, NO_PHASE, steps
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
             elif slipping[hit]:
                 slipping[hit] = False
             else:
@@ -845,7 +857,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, delay, time_scale, tol
                 y[2 * n + hit] = signs[hit] * tau[hit] / stiffness[hit]
             k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping,
                                    signs, braking)
-    return distance, angle, t, events, OUT_OF_STEPS, steps
+    return StopResult(distance, angle, t, events, OUT_OF_STEPS, steps)
 
 
 @numba.njit(cache=True)

@@ -2,15 +2,17 @@
 ``rms_make_bags``: make the bundled rosbag2 bags from a seed.
 
 - ``srms_32k_session``: 61 s of an operator on the SRMS with the 32K payload: the scripted
-  sweep of :mod:`rms_rate_governor.sweep` with a seeded hand tremor, hand-controller twists at
-  25 Hz on ``/hand_controller/twist`` (TwistStamped, frame ``orbiter_body``) and joint states at
-  25 Hz on ``/joint_states``. The arm
-  moves: its joints are integrated under the governor's output for each command (the core
-  governor with ``config/srms_32k.yaml``), so the configuration really changes.
+  sweep of :mod:`rms_rate_governor.bags.session` with a seeded hand tremor, hand-controller
+  twists at 25 Hz on ``/hand_controller/twist`` (TwistStamped, frame ``orbiter_body``) and joint
+  states at 25 Hz on ``/joint_states``. The arm moves: its joints are integrated under the
+  governor's output for each command (the core governor with ``config/srms_32k.yaml``), so
+  the configuration really changes.
 - ``faults``: 20 s with a joint-state dropout, a missing joint, non-finite joint positions and
   commands, a stamp going backward and a 1 kHz burst of commands.
 
 Everything is a function of the seed: the same seed gives the same messages.
+
+Layer: bags (rosbag2 tools; uses the core).
 """
 
 import argparse
@@ -22,12 +24,12 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from . import sweep
-from .bags import BagWriter, qos, TYPESTORE
-from .governor import build_governor, Governor
-from .params import build_config, load_yaml_parameters
-from .rate_limit import damped_pinv
-from .resources import data_path
+from . import session
+from .rosbag import BagWriter, qos, TYPESTORE
+from ..core.governor import build_governor, Governor
+from ..core.kernels import damped_pinv
+from ..core.params import build_config, load_yaml_parameters
+from ..core.resources import data_path
 
 # Bag time of the first message [ns] (2023-11-14T22:13:20Z): any fixed value would do.
 T0_NS = 1_700_000_000 * 1_000_000_000
@@ -119,8 +121,8 @@ def stick(t: float, seed: int) -> np.ndarray:
     The tremor is relative (1.5 %), so released axes stay exactly zero: a cross-axis component
     would make the command a combined one (see the README on combined commands).
     """
-    u = sweep.deflection(t)
-    return np.clip(u * (1.0 + sweep.wobble(t, seed, amplitude=0.015)), -1.0, 1.0)
+    u = session.deflection(t)
+    return np.clip(u * (1.0 + session.wobble(t, seed, amplitude=0.015)), -1.0, 1.0)
 
 
 def _events(duration: float, offset: float = 0.0) -> List[float]:
@@ -131,8 +133,8 @@ def write_session(path: str, seed: int, governor: Governor) -> None:
     """Write ``srms_32k_session``."""
     sim = ArmSimulation(governor, np.radians(START_DEGREES))
     names = list(governor.config.joint_names)
-    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(sweep.duration())]
-    timeline += [(t, 'command') for t in _events(sweep.duration(), PERIOD / 2)]
+    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(session.duration())]
+    timeline += [(t, 'command') for t in _events(session.duration(), PERIOD / 2)]
     with BagWriter(path, QOS) as bag:
         for t, kind in _walk(sim, timeline):
             if kind == 'joints':

@@ -4,6 +4,8 @@ rosbag2 files through ``rosbags``: writing MCAP bags, reading sqlite3 or MCAP ba
 Messages are handled as CDR bytes, the form rclpy publishes and receives raw, so a replay sends
 exactly what the bag holds. ``rosbags`` writes a ``metadata.yaml`` of rosbag2 version 9 (Jazzy),
 which ``ros2 bag info`` and ``ros2 bag play`` read.
+
+Layer: bags (rosbag2 tools; uses the core).
 """
 
 from dataclasses import dataclass

@@ -2,17 +2,58 @@
 The per-command arithmetic of the governor, compiled by numba.
 
 Every command runs the Jacobian's damped pseudo-inverse and the paper's estimator on 6-vectors
-and 6 x N matrices. In numpy each small operation costs a microsecond or more of call overhead,
-and each Python step between them more when the process wakes up for a command with its caches
-cold. Here each piece is one call, and :func:`paper_step` chains them all: from pinocchio's frame
-data to the governed command. :mod:`rate_limit` keeps the readable numpy version of the
-formulas and ``Governor._step`` the readable chain; the tests hold each pair equal.
+and 6 x N matrices. In numpy each small operation costs a microsecond or more of call overhead.
+Each rule of the law is one function here, written once: the stick mapping
+(:func:`stick_intent`), the modes (:func:`mode_candidate`), the joint-rate bound and the paper's
+estimate (:func:`paper_estimate`), the paper's allowed scale (:func:`paper_scale`), the caps
+(:func:`cap_scale`) and the final check (:func:`finish`). ``Governor._step`` chains them for
+every estimator. Settings come in as named records (:data:`LAW`, :func:`paper_inputs_dtype`) and
+the paper's scalars go out as a named tuple (:class:`PaperScalars`).
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
+from collections import namedtuple
 import math
 
 import numba
 import numpy as np
+
+# Settings come in as one-element structured arrays: numba reads a record's fields as fast as
+# plain arguments, where a named tuple of as many costs microseconds per call to unbox.
+#
+# The law's settings (governor.law_of fills them from the configuration): ``mode`` is one of
+# PROPORTIONAL, FULL_DEFLECTION, CLIP; speeds in m/s and rad/s.
+LAW = np.dtype([('mode', np.int64), ('linear_full_scale', np.float64),
+                ('angular_full_scale', np.float64), ('max_linear', np.float64),
+                ('max_angular', np.float64), ('threshold', np.float64),
+                ('nominal_linear', np.float64), ('nominal_angular', np.float64),
+                ('damping', np.float64)])
+
+
+def paper_inputs_dtype(n: int) -> np.dtype:
+    """
+    Return the record of what the paper's estimator reads, for ``n`` joints.
+
+    Brake torques [N m], the two bodies' mass properties (base in the base frame, payload in the
+    tool frame; inertias 3 x 3 about the CoM), the stop limits [m, rad], the relative rate below
+    which a joint counts as still, and the joint-rate limits [rad/s].
+    """
+    return np.dtype([('torques', np.float64, (n,)), ('base_mass', np.float64),
+                     ('base_com', np.float64, (3,)), ('base_inertia', np.float64, (3, 3)),
+                     ('payload_mass', np.float64), ('payload_com', np.float64, (3,)),
+                     ('payload_inertia', np.float64, (3, 3)), ('stop_distance', np.float64),
+                     ('stop_angle', np.float64), ('sign_zero', np.float64),
+                     ('joint_rate_limits', np.float64, (n,))])
+
+
+# The paper's scalars for one direction (nan where a part is not commanded): the resisting
+# force and torque, the two bodies' inertias about the tip, the ramps' stop times, the safe
+# speeds; then the sum of |qdot| (not finite when a rate is not), |v|, |w|, and the largest scale
+# that no joint-rate limit forbids (inf when no joint moves).
+PaperScalars = namedtuple('PaperScalars', ('f_max', 't_max', 'inertia_base', 'inertia_payload',
+                                           't_end_linear', 't_end_angular', 'v_max', 'w_max',
+                                           'rate_sum', 'v_norm', 'w_norm', 'rate_bound'))
 
 _SWEEPS = 30
 
@@ -145,8 +186,19 @@ def _inertia_about(mass, com, inertia, point, axis):
 
 
 @numba.njit(cache=True)
-def _ramp_speed(load, limit, m1, m2):
-    """Return the paper's ``V_max`` and ``t_end`` (0 and nan when the load does not resist)."""
+def ramp_speed(load, limit, m1, m2):
+    """
+    Return the paper's ``V_max`` and ``t_end`` (0 and nan when the load does not resist).
+
+    ``t_end = sqrt(3 d m1 m2 / ((m1 + m2) F))`` and ``V_max = (F t_end / 2)(1/m1 + 1/m2)``: a
+    force ramping from ``F`` to zero over ``t_end`` between two bodies, which the paper takes
+    to stop them within ``d``.
+
+    :param load: resisting force [N] or torque [N m]
+    :param limit: allowed travel ``d`` [m] or angle [rad]
+    :param m1: base mass [kg] or inertia [kg m^2]
+    :param m2: payload mass [kg] or inertia [kg m^2]
+    """
     if not (math.isfinite(load) and load > 0.0):
         return 0.0, math.nan
     t_end = math.sqrt(3.0 * limit * m1 * m2 / ((m1 + m2) * load))
@@ -154,18 +206,44 @@ def _ramp_speed(load, limit, m1, m2):
 
 
 @numba.njit(cache=True)
-def paper_estimate(jac, jinv, xi, torques, base_mass, base_com, base_inertia, payload_mass,
-                   payload_com, payload_inertia, rot_base_command, rot_tool_command,
-                   tip_in_base, stop_distance, stop_angle, sign_zero, joint_rate_limits):
+def brake_vector(torques, qdot, sign_zero):
     """
-    Run the paper's estimator (see :func:`rate_limit.estimate`) in one call.
+    Return ``B = -tau sign(qdot)``, a rate at most ``sign_zero`` times the largest counting as 0.
 
-    :param joint_rate_limits: per joint [rad/s]
-    :returns: ``qdot, residual, brake, wrench, scalars`` with ``scalars`` = [f_max, t_max,
-        inertia_base, inertia_payload, t_end_linear, t_end_angular, v_max, w_max, sum of
-        |qdot| (non-finite when a rate is), |v|, |w|, the largest scale that no joint-rate
-        limit forbids (inf when no joint moves)]
+    :param torques: brake slip torque per joint [N m], >= 0
+    :param qdot: joint-rate direction [rad/s]
+    :param sign_zero: relative threshold of a still joint
     """
+    n = qdot.shape[0]
+    top = 0.0
+    for i in range(n):
+        top = max(top, abs(qdot[i]))
+    brake = np.zeros(n)
+    for i in range(n):
+        if abs(qdot[i]) > sign_zero * top:
+            brake[i] = -torques[i] if qdot[i] > 0.0 else torques[i]
+    return brake
+
+
+@numba.njit(cache=True)
+def paper_estimate(jac, jinv, xi, prm, tip_in_base, rot_base_command, rot_tool_command):
+    """
+    Run the paper's estimator (section II) for the direction ``xi`` in one call.
+
+    ``qdot = J^+ xi``; ``B = -tau sign(qdot)``; ``[F; T] = J^+T B``; the resisting magnitudes
+    ``F_max = -F . v_hat`` and ``T_max = -T . w_hat``; then :func:`ramp_speed` with the two
+    bodies' masses, or their inertias about the tip along ``w_hat`` (parallel axes).
+
+    :param jac: 6 x N Jacobian of the tool relative to the base, command axes
+    :param jinv: its damped pseudo-inverse
+    :param xi: the direction ``[v; w]``, not zero
+    :param prm: a one-element array of :func:`paper_inputs_dtype`
+    :param tip_in_base: the tool tip in the base frame [m]
+    :param rot_base_command: rotation from command to base axes
+    :param rot_tool_command: rotation from command to tool axes
+    :returns: ``qdot, residual, brake, wrench`` and the :class:`PaperScalars`
+    """
+    prm = prm[0]
     n = jac.shape[1]
     qdot = np.zeros(n)
     for i in range(n):
@@ -180,18 +258,12 @@ def paper_estimate(jac, jinv, xi, torques, base_mass, base_com, base_inertia, pa
         res += x * x
         norm += xi[r] * xi[r]
     residual = math.sqrt(res) / math.sqrt(norm)
-    top = 0.0
-    for i in range(n):
-        top = max(top, abs(qdot[i]))
-    brake = np.zeros(n)
-    for i in range(n):
-        if abs(qdot[i]) > sign_zero * top:
-            brake[i] = -torques[i] if qdot[i] > 0.0 else torques[i]
+    brake = brake_vector(prm.torques, qdot, prm.sign_zero)
     wrench = np.zeros(6)
     for r in range(6):
         for i in range(n):
             wrench[r] += jinv[i, r] * brake[i]
-    scalars = np.full(12, np.nan)
+    nan = math.nan
     v_norm = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
     w_norm = math.sqrt(xi[3] ** 2 + xi[4] ** 2 + xi[5] ** 2)
     total = 0.0
@@ -200,18 +272,13 @@ def paper_estimate(jac, jinv, xi, torques, base_mass, base_com, base_inertia, pa
         rate = abs(qdot[i])
         total += rate
         if rate > 0.0:
-            rate_bound = min(rate_bound, joint_rate_limits[i] / rate)
-    scalars[8] = total
-    scalars[9] = v_norm
-    scalars[10] = w_norm
-    scalars[11] = rate_bound
+            rate_bound = min(rate_bound, prm.joint_rate_limits[i] / rate)
+    f_max = t_max = i_base = i_payload = t_lin = t_ang = v_max = w_max = nan
     if v_norm > 0.0:
         f_max = -(wrench[0] * xi[0] + wrench[1] * xi[1] + wrench[2] * xi[2]) / v_norm
-        v_max, t_lin = _ramp_speed(f_max, stop_distance, base_mass, payload_mass)
-        scalars[0] = f_max
-        scalars[6] = v_max
+        v_max, t_end = ramp_speed(f_max, prm.stop_distance, prm.base_mass, prm.payload_mass)
         if v_max > 0.0:
-            scalars[4] = t_lin
+            t_lin = t_end
     if w_norm > 0.0:
         w_hat = xi[3:] / w_norm
         t_max = -(wrench[3] * w_hat[0] + wrench[4] * w_hat[1] + wrench[5] * w_hat[2])
@@ -221,20 +288,19 @@ def paper_estimate(jac, jinv, xi, torques, base_mass, base_com, base_inertia, pa
             for k in range(3):
                 axis_base[r] += rot_base_command[r, k] * w_hat[k]
                 axis_tool[r] += rot_tool_command[r, k] * w_hat[k]
-        i_base = _inertia_about(base_mass, base_com, base_inertia, tip_in_base, axis_base)
-        i_payload = _inertia_about(payload_mass, payload_com, payload_inertia, np.zeros(3),
-                                   axis_tool)
-        scalars[1] = t_max
-        scalars[2] = i_base
-        scalars[3] = i_payload
+        i_base = _inertia_about(prm.base_mass, prm.base_com, prm.base_inertia, tip_in_base,
+                                axis_base)
+        i_payload = _inertia_about(prm.payload_mass, prm.payload_com, prm.payload_inertia,
+                                   np.zeros(3), axis_tool)
         if i_base > 0.0 and i_payload > 0.0:
-            w_max, t_ang = _ramp_speed(t_max, stop_angle, i_base, i_payload)
-            scalars[7] = w_max
+            w_max, t_end = ramp_speed(t_max, prm.stop_angle, i_base, i_payload)
             if w_max > 0.0:
-                scalars[5] = t_ang
+                t_ang = t_end
         else:
-            scalars[7] = 0.0
-    return qdot, residual, brake, wrench, scalars
+            w_max = 0.0
+    return qdot, residual, brake, wrench, PaperScalars(
+        f_max, t_max, i_base, i_payload, t_lin, t_ang, v_max, w_max, total, v_norm, w_norm,
+        rate_bound)
 
 
 @numba.njit(cache=True)
@@ -243,33 +309,58 @@ def _norm(x, start):
 
 
 @numba.njit(cache=True)
-def stick_intent(cmd, linear_full_scale, angular_full_scale, max_linear, max_angular):
-    """Return the deflections clipped to [-1, 1] and the twist they ask for at the caps."""
+def stick_intent(cmd, law):
+    """
+    Return the stick and the twist it asks for, before any estimate.
+
+    In ``proportional`` and ``full_deflection`` the deflections ``cmd / full_scale`` clipped to
+    [-1, 1] per axis, and the twist they ask for at the caps; in ``clip`` the command is a
+    physical twist and both are the command itself.
+
+    :param cmd: the command ``[v; w]``, finite
+    :param law: a one-element array of :data:`LAW`
+    """
+    law = law[0]
+    if law.mode == CLIP:
+        return cmd.copy(), cmd.copy()
     stick = np.empty(6)
     intent = np.empty(6)
     for r in range(6):
         if r < 3:
-            full, top = linear_full_scale, max_linear
+            full, top = law.linear_full_scale, law.max_linear
         else:
-            full, top = angular_full_scale, max_angular
+            full, top = law.angular_full_scale, law.max_angular
         u = min(1.0, max(-1.0, cmd[r] / full))
         stick[r] = u
         intent[r] = u * top
     return stick, intent
 
 
-# the modes, as mode_candidate takes them
-PROPORTIONAL, FULL_DEFLECTION = 0, 1
+# the modes, as Law.mode holds them
+PROPORTIONAL, FULL_DEFLECTION, CLIP = 0, 1, 2
 
 
 @numba.njit(cache=True)
-def mode_candidate(stick, fastest, mode, threshold, nominal_linear, nominal_angular):
+def mode_candidate(stick, fastest, law):
     """
     Return the mode's output before the final check, what it asked for, and the full parts.
 
-    The last is a bit set of the parts at full deflection (bit 0 linear, bit 1 angular); see
-    ``Governor._mode_candidate``.
+    Each of the translation and rotation sticks keeps its direction. ``proportional``: the
+    deflection times that part's maximum safe speed. ``full_deflection``: at or beyond the
+    threshold the maximum safe speed, below it the nominal speed (never above the maximum).
+    ``clip``: the command itself. The last result is a bit set of the parts at full deflection
+    (bit 0 linear, bit 1 angular).
+
+    :param stick: the deflections (``clip``: the command)
+    :param fastest: the fastest allowed twist along the stick's direction; its two parts'
+        lengths are each stick's maximum safe speed
+    :param law: a one-element array of :data:`LAW`
     """
+    law = law[0]
+    mode = law.mode
+    if mode == CLIP:
+        return stick.copy(), stick.copy(), 0
+    threshold = law.threshold
     candidate = np.zeros(6)
     asked = np.zeros(6)
     full = 0
@@ -280,7 +371,7 @@ def mode_candidate(stick, fastest, mode, threshold, nominal_linear, nominal_angu
             continue
         top = _norm(fastest, o)
         deflection = max(abs(stick[o]), abs(stick[o + 1]), abs(stick[o + 2]))
-        nominal = nominal_linear if part == 0 else nominal_angular
+        nominal = law.nominal_linear if part == 0 else law.nominal_angular
         for r in range(o, o + 3):
             u = stick[r]
             if mode == PROPORTIONAL:
@@ -395,21 +486,6 @@ def fill_configuration(out, q, plain_q, plain_k, spun_q, spun_k):
         out[spun_q[i] + 1] = math.sin(q[spun_k[i]])
 
 
-# The packed parameters of paper_step, in one vector (governor.pack_parameters fills it): the
-# scalars at these indices, then the mass properties, then the brake torques and the joint-rate
-# limits (N each, from P_JOINTS).
-(P_MODE, P_LINEAR_FULL_SCALE, P_ANGULAR_FULL_SCALE, P_MAX_LINEAR, P_MAX_ANGULAR, P_DAMPING,
- P_DIRECTION_TOLERANCE, P_STOP_DISTANCE, P_STOP_ANGLE, P_DELAY, P_MARGIN, P_THRESHOLD,
- P_NOMINAL_LINEAR, P_NOMINAL_ANGULAR, P_SIGN_ZERO, P_UNLIMITED, P_BASE_MASS,
- P_PAYLOAD_MASS) = range(18)
-P_BASE_COM, P_BASE_INERTIA, P_PAYLOAD_COM, P_PAYLOAD_INERTIA, P_JOINTS = 18, 21, 30, 33, 42
-# the modes of paper_step beside those of mode_candidate
-CLIP = 2
-# what paper_step did: governed the command, found no motion commanded, found the Jacobian not
-# finite, or found no speed allowed along a direction (the governor words why from the estimate)
-GOVERNED, NO_MOTION, NON_FINITE_JACOBIAN, REFUSED = 0, 1, 2, 3
-
-
 @numba.njit(cache=True)
 def all_finite(x):
     """Return whether every element of a vector is finite (no numpy reduction to wake up)."""
@@ -420,97 +496,9 @@ def all_finite(x):
 
 
 @numba.njit(cache=True)
-def _any(x):
+def any_nonzero(x):
+    """Return whether any element of a vector is not zero."""
     for v in x:
         if v != 0.0:
             return True
     return False
-
-
-@numba.njit(cache=True)
-def _paper_allowed(jac, jinv, direction, prm, tip, rot_base_command, rot_tool_command):
-    """
-    Run ``Governor.allowed`` for the paper's estimator.
-
-    :returns: the scale (0 when none is allowed), what binds it, the estimator's scale limit
-        (NaN when the estimate is unusable) and the parts of the estimate
-    """
-    n = jac.shape[1]
-    qdot, residual, brake, wrench, x = paper_estimate(
-        jac, jinv, direction, prm[P_JOINTS:P_JOINTS + n], prm[P_BASE_MASS],
-        prm[P_BASE_COM:P_BASE_COM + 3], prm[P_BASE_INERTIA:P_BASE_INERTIA + 9].reshape(3, 3),
-        prm[P_PAYLOAD_MASS], prm[P_PAYLOAD_COM:P_PAYLOAD_COM + 3],
-        prm[P_PAYLOAD_INERTIA:P_PAYLOAD_INERTIA + 9].reshape(3, 3), rot_base_command,
-        rot_tool_command, tip, prm[P_STOP_DISTANCE], prm[P_STOP_ANGLE], prm[P_SIGN_ZERO],
-        prm[P_JOINTS + n:P_JOINTS + 2 * n])
-    limit = math.nan
-    scale, binding = 0.0, ESTIMATOR
-    if math.isfinite(residual) and math.isfinite(x[8]) and \
-            not residual > prm[P_DIRECTION_TOLERANCE]:
-        limit = paper_scale(x[9], x[10], x[6], x[7], prm[P_STOP_DISTANCE], prm[P_STOP_ANGLE],
-                            prm[P_DELAY], prm[P_MARGIN])
-        if limit >= 0.0 and math.isfinite(limit):
-            scale, binding = cap_scale(limit, x[9], x[10], prm[P_MAX_LINEAR],
-                                       prm[P_MAX_ANGULAR], x[11])
-    return scale, binding, limit, qdot, residual, brake, wrench, x
-
-
-@numba.njit(cache=True)
-def paper_step(j_tool, j_base, m_base, m_tool, m_cmd, cmd, prm):
-    """
-    Run ``Governor._step`` with the paper's estimator, from pinocchio's frame data, in one call.
-
-    :param j_tool: tool frame's world-aligned Jacobian, columns in joint order
-    :param j_base: base frame's world-aligned Jacobian
-    :param m_base: 4 x 4 world placements of the base, tool and command frames
-    :param cmd: the command ``[v; w]``, finite
-    :param prm: the packed parameters (``P_*``)
-    :returns: ``code`` (GOVERNED, NO_MOTION, NON_FINITE_JACOBIAN or REFUSED); ``out``,
-        ``max_safe``, ``scale`` (output / request), ``limited``, the output's allowed multiple
-        and what binds it, the full-deflection bits, the first estimate's ``v_max`` and
-        ``w_max`` (when GOVERNED); then the estimator's ``scale_limit`` and the ``qdot``,
-        ``residual``, ``brake``, ``wrench`` and scalars (those of :func:`paper_estimate`) of
-        the output's direction (GOVERNED) or of the refused one (REFUSED)
-    """
-    nothing = np.zeros(0)
-    # what follows the code when there is no output, or no estimate either
-    no_output = (nothing, nothing, 0.0, False, 0.0, 0, 0, 0.0, 0.0)
-    no_estimate = (0.0, nothing, 0.0, nothing, nothing, nothing)
-    jac, tip, base_cmd, tool_cmd = relative_kinematics(
-        j_tool, j_base, m_tool[:3, 3], m_base[:3, 3], m_base[:3, :3], m_tool[:3, :3],
-        m_cmd[:3, :3])
-    if not math.isfinite(jac.sum()):
-        return (NON_FINITE_JACOBIAN,) + no_output + no_estimate
-    mode = int(prm[P_MODE])
-    if mode == CLIP:
-        stick, intent = cmd, cmd
-    else:
-        stick, intent = stick_intent(cmd, prm[P_LINEAR_FULL_SCALE], prm[P_ANGULAR_FULL_SCALE],
-                                     prm[P_MAX_LINEAR], prm[P_MAX_ANGULAR])
-    if not _any(intent):
-        return (NO_MOTION,) + no_output + no_estimate
-    jinv = damped_pinv(jac, prm[P_DAMPING])
-    first = _paper_allowed(jac, jinv, intent, prm, tip, base_cmd, tool_cmd)
-    if first[0] <= 0.0:
-        return (REFUSED,) + no_output + first[2:]
-    full = 0
-    if mode == CLIP:
-        candidate, request, second = cmd, cmd, first
-    else:
-        candidate, request, full = mode_candidate(
-            stick, first[0] * intent, mode, prm[P_THRESHOLD], prm[P_NOMINAL_LINEAR],
-            prm[P_NOMINAL_ANGULAR])
-        if not _any(candidate):
-            return (NO_MOTION,) + no_output + no_estimate
-        ratio = parallel_ratio(candidate, intent)
-        if ratio > 0.0:
-            # same direction: the allowed multiple only changes with the length
-            second = (first[0] * ratio, first[1], first[2], first[3], first[4], first[5],
-                      first[6], first[7])
-        else:
-            second = _paper_allowed(jac, jinv, candidate, prm, tip, base_cmd, tool_cmd)
-            if second[0] <= 0.0:
-                return (REFUSED,) + no_output + second[2:]
-    out, max_safe, scale, limited = finish(candidate, request, second[0], prm[P_UNLIMITED])
-    return (GOVERNED, out, max_safe, scale, limited, second[0], second[1], full, first[7][6],
-            first[7][7]) + second[2:]

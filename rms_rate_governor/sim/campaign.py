@@ -13,6 +13,8 @@ efficiency = allowed / true maximum. A run counts as within its limits only when
 With ``--brake-tolerance`` and ``--payload-mass-tolerance`` each run draws its own true brake
 torques and payload mass for the simulator (seeded by ``--seed`` and the run's index), while the
 estimator gets the nominal values and the tolerances.
+
+Layer: sim (the MuJoCo simulator; uses the core).
 """
 
 import argparse
@@ -26,12 +28,12 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .brake_sim import BrakeSim, SimOptions
-from .cli import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
-from .governor import build_governor, urdf_text
-from .params import build_config, cylinder_payload, ESTIMATORS, FT, load_yaml_parameters, \
+from ..core.governor import build_governor, urdf_text
+from ..core.kernels import damped_pinv
+from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
+from ..core.params import build_config, cylinder_payload, ESTIMATORS, FT, load_yaml_parameters, \
     ParameterError
-from .rate_limit import damped_pinv
-from .resources import data_path
+from ..core.resources import data_path
 
 AXES = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
 # The simulator's precision: the tests bound the time-step and v^2-scaling errors below this.

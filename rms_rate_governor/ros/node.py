@@ -1,5 +1,5 @@
 """
-RateGovernorNode: the ROS 2 shell around :class:`~rms_rate_governor.governor.Governor`.
+RateGovernorNode: the ROS 2 shell around :class:`~rms_rate_governor.core.governor.Governor`.
 
 It converts messages, keeps the parameter snapshot and publishes the governed command, the
 maximum safe twist and /diagnostics. All arithmetic is in the core.
@@ -8,6 +8,8 @@ Commands that arrive faster than the core governs them are not queued up: each t
 governs, it takes every command already waiting and governs the newest, with the newest joint
 state (the joint states waiting too are taken first). The older commands get no output; they are
 counted on /diagnostics (``commands_superseded``).
+
+Layer: ros (the node shell; uses the core).
 """
 
 import math
@@ -28,10 +30,10 @@ from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverriding
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from .governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
+from ..core.governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
     urdf_text, zero
-from .model import ModelError
-from .params import build_config, ParameterError, PARAMETERS, SPECS
+from ..core.model import ModelError
+from ..core.params import build_config, ParameterError, PARAMETERS, SPECS
 
 _TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,

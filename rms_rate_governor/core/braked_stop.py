@@ -22,6 +22,8 @@ most kinetic energy at the commanded joint rates, each brake and mass is flipped
 end where that lengthens the stop; the weakest brakes alone are not always the worst.
 ``test_braked_stop.py`` samples the box to show that no other parameter set inside it stops
 longer at the commands it tries.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from collections import namedtuple
@@ -311,9 +313,10 @@ class BrakedStop:
             :data:`TOLERANCE` times its fifth power
         """
         distance, angle, time, events, status, _ = stop_kernel.braked_stop(
-            self.chain.chain, pset.bodies, q, qdot, pset.torques, stiffness, delay, time_scale,
-            TOLERANCE * coarseness ** 5, coarseness, MAX_STEPS, GIVE_UP * limits[0],
-            GIVE_UP * limits[1])
+            self.chain.chain, pset.bodies, q, qdot, pset.torques, stiffness,
+            stop_kernel.StopSettings(float(delay), float(time_scale),
+                                     TOLERANCE * coarseness ** 5, float(coarseness), MAX_STEPS,
+                                     GIVE_UP * limits[0], GIVE_UP * limits[1]))
         too_fast = status == stop_kernel.TOO_FAR or (
             status != stop_kernel.STOPPED and max(distance / limits[0], angle / limits[1]) > 1.0)
         return Stop(distance, angle, time, events, status == stop_kernel.STOPPED,

@@ -2,6 +2,8 @@
 The logic of the launch files, as plain functions that the tests run without ``launch``.
 
 The launch files in ``launch/`` only turn launch arguments into these calls' inputs.
+
+Layer: ros (the node shell; uses the core).
 """
 
 from typing import Dict, List

@@ -4,6 +4,8 @@ The arm's kinematics through pinocchio.
 :class:`ArmModel` reads a URDF, keeps only the governed joints (any other joint is locked at its
 neutral position), maps joint names to pinocchio indices and gives the Jacobian of the tool
 frame's origin relative to the base frame, expressed in the command frame.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from dataclasses import dataclass

@@ -33,6 +33,8 @@ so a spring wound near its slip torque slips a little at each extreme until the 
 lost enough energy.
 
 Nothing here uses the governor's estimator; only the speed under test comes from the governor.
+
+Layer: sim (the MuJoCo simulator; uses the core).
 """
 
 from dataclasses import dataclass
@@ -42,7 +44,7 @@ from typing import Optional, Sequence, Tuple
 import mujoco
 import numpy as np
 
-from .params import GovernorConfig
+from ..core.params import GovernorConfig
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,8 @@
 Starts ``rate_governor`` (on the bag's time) and ``rms_bag_replay`` as separate processes,
 records the governor's topics to ``OUTPUT/bag``, then writes ``OUTPUT/report.json`` and
 ``OUTPUT/plot.png`` and prints the report.
+
+Layer: tools (command-line programs over the other layers).
 """
 
 import argparse
@@ -15,9 +17,9 @@ import subprocess
 import sys
 from typing import Dict, List, Optional, Sequence
 
-from .launch_support import replay_arguments
-from .report import analyse, format_report, load, plot
-from .resources import data_path
+from ..bags.report import analyse, format_report, load, plot
+from ..core.resources import data_path
+from ..ros.launch_support import replay_arguments
 
 
 def executable(name: str) -> str:

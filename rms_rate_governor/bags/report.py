@@ -6,6 +6,8 @@ It reads a bag recorded by ``rms_bag_replay`` or ``ros2 bag record``, with the t
 ``/diagnostics``, and computes per-axis statistics, the outputs above the safe speed of their
 moment, the time at the limit and the time from each joint-state dropout to the first zero
 output. It can also write a PNG plot.
+
+Layer: bags (rosbag2 tools; uses the core).
 """
 
 import argparse
@@ -16,8 +18,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .bags import deserialize, read_bag
-from .sweep import AXIS_NAMES
+from .rosbag import deserialize, read_bag
+from .session import AXIS_NAMES
 
 # An output more than this much faster than its safe speed counts as above it.
 ABOVE_TOLERANCE = 1e-3

@@ -3,6 +3,8 @@ Rigid-body mass properties: inertia about a point along an axis, and reduced mas
 
 Inertia tensors are given as six numbers in URDF order ``[ixx, ixy, ixz, iyy, iyz, izz]``, about
 the body's centre of mass and in the axes of the frame its centre of mass is given in.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from dataclasses import dataclass

@@ -5,6 +5,8 @@ The node declares its parameters from :data:`PARAMETERS`; :func:`build_config` v
 set of values as a whole and returns one immutable :class:`GovernorConfig`, so the governor
 never sees half an update. Defaults describe the bundled Shuttle RMS carrying the paper's
 32,000 lbm payload.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from dataclasses import dataclass
@@ -203,7 +205,7 @@ class GovernorConfig:
     One validated, immutable parameter snapshot. Arrays are in ``joint_names`` order.
 
     Fields are the parameters of :data:`PARAMETERS` (numpy arrays for double arrays), plus the
-    derived ``base`` and ``payload`` :class:`~rms_rate_governor.mass.MassProperties` and the
+    derived ``base`` and ``payload`` :class:`~rms_rate_governor.core.mass.MassProperties` and the
     per-joint ``stiffness`` and ``brake_tolerance`` (``joint_stiffness`` and
     ``brake_torque_tolerance`` with one value given for every joint spread to all).
     """
@@ -383,8 +385,32 @@ def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[st
     raise ParameterError(f'{path!r} has no "{node_name}: ros__parameters:" section')
 
 
+# The parameters a user sets first, in the README's short table (the full one is
+# docs/parameters.md); both are generated from the contract and checked by test_params.py.
+FIRST = ('stamped', 'mode', 'brake_torques', 'brake_torque_tolerance', 'brake_delay',
+         'stop_distance', 'stop_angle', 'payload_mass', 'payload_com', 'payload_inertia')
+
+_PAGE = """# Parameters
+
+Generated from the contract in `rms_rate_governor/core/params.py` by
+`.venv/bin/python -m rms_rate_governor.core.params > docs/parameters.md`; `test_params.py`
+checks that this page and the README's short table are what the contract gives.
+
+SI units and radians. Read-only parameters are structural and set at start-up. The others change
+at run time with `ros2 param set`, or atomically with `set_parameters_atomically`. A change is
+validated as a whole (lengths against `joint_names`, brakes that are not all zero, mass
+properties that a rigid body can have, ranges) and takes effect on the next command; a change
+that fails is rejected with its reason and the previous values stay in force. Config files hold
+the parameters under `rate_governor: ros__parameters:`; `config/srms_32k.yaml`,
+`srms_100k.yaml` and `srms_250k.yaml` are the paper's three payloads. Per-joint arrays are in
+`joint_names` order; the tolerances and `joint_stiffness` take one value for every joint or one
+per joint.
+
+"""
+
+
 def markdown_table(specs: Sequence[ParamSpec] = PARAMETERS) -> str:
-    """Return the README's parameter table, generated from the contract."""
+    """Return a markdown table of parameters, generated from the contract."""
     rows = ['| name | type | default | unit | range | run time | description |',
             '|---|---|---|---|---|---|---|']
     for spec in specs:
@@ -399,11 +425,24 @@ def markdown_table(specs: Sequence[ParamSpec] = PARAMETERS) -> str:
         elif default == '':
             default = "''"
         desc = spec.description + (f' Frame: {spec.frame}.' if spec.frame else '')
-        rows.append(f'| `{spec.name}` | {spec.kind} | {default} | {spec.unit} | '
-                    f'{spec.range_text()} | {"read-only" if spec.read_only else "yes"} | '
-                    f'{desc} |')
+        # a choice list's bars would split the cell
+        valid = spec.range_text().replace('|', r'\|')
+        rows.append(f'| `{spec.name}` | {spec.kind} | {default} | {spec.unit} | {valid} | '
+                    f'{"read-only" if spec.read_only else "yes"} | {desc} |')
     return '\n'.join(rows) + '\n'
 
 
+def first_table() -> str:
+    """Return the README's table of the parameters in :data:`FIRST`."""
+    return markdown_table([SPECS[name] for name in FIRST])
+
+
+def parameters_page() -> str:
+    """Return ``docs/parameters.md``: the contract's prose and its full table."""
+    return _PAGE + markdown_table()
+
+
 if __name__ == '__main__':
-    print(markdown_table(), end='')
+    import sys
+
+    print(first_table() if sys.argv[1:] == ['--first'] else parameters_page(), end='')

@@ -1,4 +1,8 @@
-"""Where the package's data files (URDF, config, bags) are, however it was installed."""
+"""
+Where the package's data files (URDF, config, bags) are, however it was installed.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
+"""
 
 import os
 import sys
@@ -25,7 +29,8 @@ def share_dir() -> str:
     prefix_share = os.path.join(sys.prefix, 'share', PACKAGE)
     if os.path.isdir(os.path.join(prefix_share, 'urdf')):
         return prefix_share
-    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    # the source tree: rms_rate_governor/core/ is two levels below it
+    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def data_path(*parts: str) -> str:

@@ -3,6 +3,8 @@
 
 For a unit command along each command-frame axis it prints the estimator's maximum safe speed
 (the paper's V_max and omega_max) and the governed limit after the joint-rate and absolute caps.
+
+Layer: tools (command-line programs over the other layers).
 """
 
 import argparse
@@ -13,38 +15,15 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .governor import build_governor, Governor
-from .model import ModelError
-from .params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError
-from .rate_limit import damped_pinv
-from .resources import data_path
+from ..core.governor import build_governor, Governor
+from ..core.kernels import damped_pinv
+from ..core.model import ModelError
+from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAYLOADS
+from ..core.params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError
+from ..core.resources import data_path
 
 AXES = ('x', 'y', 'z')
 ROT_LABELS = ('roll', 'pitch', 'yaw')
-
-# Ross & McDermott, section III.B: new rate limits [ft/s for X, Y, Z; deg/s for R, P, Y].
-PAPER_CONFIGS = {1: (-90.0, 90.0, -71.0, 0.0, 0.0, 0.0),
-                 2: (-48.0, 118.0, -118.0, -26.0, -39.0, 3.0)}
-PAPER_NEW = {
-    (1, '32k'): (0.250, 0.252, 0.324, 1.372, 0.687, 0.718),
-    (1, '100k'): (0.160, 0.161, 0.207, 0.779, 0.400, 0.411),
-    (1, '250k'): (0.123, 0.124, 0.159, 0.497, 0.269, 0.267),
-    (2, '32k'): (0.361, 0.349, 0.287, 0.195, 0.502, 0.935),
-    (2, '100k'): (0.231, 0.223, 0.183, 0.112, 0.291, 0.542),
-    (2, '250k'): (0.177, 0.171, 0.141, 0.730, 0.193, 0.361),
-}
-PAYLOADS = ('32k', '100k', '250k')
-# The paper's old limits [ft/s, deg/s] and its measured stopping distances and angles at the
-# new rates [ft, deg] (section III.B; * = over the 2 ft criterion).
-PAPER_OLD = {'32k': (0.153, 0.498), '100k': (0.100, 0.284), '250k': (0.071, 0.180)}
-PAPER_TRAVEL = {
-    (1, '32k'): (0.990, 0.354, 2.365, 2.027, 3.417, 3.177),
-    (1, '100k'): (0.749, 0.223, 2.362, 1.907, 3.497, 3.000),
-    (1, '250k'): (0.624, 0.228, 2.225, 2.037, 3.690, 2.770),
-    (2, '32k'): (1.445, 1.364, 0.975, 0.101, 0.229, 0.445),
-    (2, '100k'): (1.283, 1.215, 0.874, 0.101, 0.229, 0.435),
-    (2, '250k'): (1.161, 1.101, 0.831, 1.206, 0.232, 0.444),
-}
 
 
 def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:

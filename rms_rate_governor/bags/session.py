@@ -4,6 +4,8 @@ A scripted hand-controller session: sweeps on every axis, full deflections, comb
 :func:`deflection` gives the stick deflection (translation x, y, z; rotation roll, pitch, yaw,
 each in [-1, 1]) at a time; :data:`SEGMENTS` is the script. Used by the demo and by the bag
 generator.
+
+Layer: bags (rosbag2 tools; uses the core).
 """
 
 from dataclasses import dataclass

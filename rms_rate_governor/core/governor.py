@@ -2,10 +2,12 @@
 The governor: from a joint configuration and a command, the governed twist, its limits and why.
 
 Every output is the command's own direction (each of the translation and rotation parts keeps
-its direction; the only change is a non-negative scale per part), at a speed that the paper's
-estimator says the brakes can stop within the allowed travel, that no joint-rate limit and no
-absolute cap forbids. When the governor cannot vouch for a speed the output is zero and the
-reason says why.
+its direction; the only change is a non-negative scale per part), at a speed from which the
+configured estimator says the brakes stop within the allowed travel, and that no joint-rate
+limit and no absolute cap forbids. When the governor cannot vouch for a speed the output is
+zero and the reason says why.
+
+Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from dataclasses import dataclass, replace
@@ -17,8 +19,8 @@ import numpy as np
 from . import kernels
 from .braked_stop import BrakedStop, FloatingChain
 from .model import ArmModel, ArmState
+from .paper import Estimate, SIGN_ZERO_RELATIVE
 from .params import GovernorConfig
-from .rate_limit import Estimate, SIGN_ZERO_RELATIVE
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -83,54 +85,40 @@ def zero(level: int, reason: str) -> Governed:
                     scale=0.0 if level == ERROR else 1.0)
 
 
-def pack_parameters(cfg: GovernorConfig) -> np.ndarray:
-    """Return the parameters of :func:`kernels.paper_step` packed as it reads them."""
-    k = kernels
-    n = len(cfg.joint_names)
-    prm = np.zeros(k.P_JOINTS + 2 * n)
-    for index, value in (
-            (k.P_MODE, _MODES[cfg.mode]), (k.P_LINEAR_FULL_SCALE, cfg.linear_full_scale),
-            (k.P_ANGULAR_FULL_SCALE, cfg.angular_full_scale),
-            (k.P_MAX_LINEAR, cfg.max_linear_speed), (k.P_MAX_ANGULAR, cfg.max_angular_speed),
-            (k.P_DAMPING, cfg.singularity_damping),
-            (k.P_DIRECTION_TOLERANCE, cfg.direction_tolerance),
-            (k.P_STOP_DISTANCE, cfg.stop_distance), (k.P_STOP_ANGLE, cfg.stop_angle),
-            (k.P_DELAY, cfg.brake_delay), (k.P_MARGIN, cfg.speed_margin),
-            (k.P_THRESHOLD, cfg.full_deflection_threshold),
-            (k.P_NOMINAL_LINEAR, cfg.nominal_linear_speed),
-            (k.P_NOMINAL_ANGULAR, cfg.nominal_angular_speed),
-            (k.P_SIGN_ZERO, SIGN_ZERO_RELATIVE), (k.P_UNLIMITED, _UNLIMITED),
-            (k.P_BASE_MASS, cfg.base.mass), (k.P_PAYLOAD_MASS, cfg.payload.mass)):
-        prm[index] = value
-    prm[k.P_BASE_COM:k.P_BASE_COM + 3] = cfg.base.com
-    prm[k.P_BASE_INERTIA:k.P_BASE_INERTIA + 9] = np.ravel(cfg.base.inertia)
-    prm[k.P_PAYLOAD_COM:k.P_PAYLOAD_COM + 3] = cfg.payload.com
-    prm[k.P_PAYLOAD_INERTIA:k.P_PAYLOAD_INERTIA + 9] = np.ravel(cfg.payload.inertia)
-    prm[k.P_JOINTS:k.P_JOINTS + n] = cfg.brake_torques
-    prm[k.P_JOINTS + n:] = cfg.joint_rate_limits
-    return prm
+def law_of(cfg: GovernorConfig) -> np.ndarray:
+    """Return the law's settings of a configuration, the record :data:`kernels.LAW`."""
+    law = np.zeros(1, kernels.LAW)
+    law[0] = (_MODES[cfg.mode], cfg.linear_full_scale, cfg.angular_full_scale,
+              cfg.max_linear_speed, cfg.max_angular_speed, cfg.full_deflection_threshold,
+              cfg.nominal_linear_speed, cfg.nominal_angular_speed, cfg.singularity_damping)
+    return law
+
+
+def paper_inputs(cfg: GovernorConfig) -> np.ndarray:
+    """Return what :func:`kernels.paper_estimate` reads of a configuration, as its record."""
+    base, payload = cfg.base, cfg.payload
+    inputs = np.zeros(1, kernels.paper_inputs_dtype(len(cfg.joint_names)))
+    inputs[0] = (cfg.brake_torques, base.mass, base.com, base.inertia, payload.mass,
+                 payload.com, payload.inertia, cfg.stop_distance, cfg.stop_angle,
+                 SIGN_ZERO_RELATIVE, cfg.joint_rate_limits)
+    return inputs
 
 
 def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,
-              x: np.ndarray, scale_limit: float) -> Estimate:
+              s: kernels.PaperScalars) -> Estimate:
     """Return the Estimate of :func:`kernels.paper_estimate`'s results."""
-    f_max, t_max, i_base, i_payload, t_lin, t_ang, v_max, w_max = x.tolist()[:8]
     return Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
-                    f_max=f_max, t_max=t_max, inertia_base=i_base, inertia_payload=i_payload,
-                    t_end_linear=t_lin, t_end_angular=t_ang, v_max=v_max, w_max=w_max,
-                    scale_limit=scale_limit)
+                    f_max=s.f_max, t_max=s.t_max, inertia_base=s.inertia_base,
+                    inertia_payload=s.inertia_payload, t_end_linear=s.t_end_linear,
+                    t_end_angular=s.t_end_angular, v_max=s.v_max, w_max=s.w_max)
 
 
-def _no_resistance(x: np.ndarray, v_norm: float, w_norm: float) -> str:
-    """
-    Say which commanded part the paper's brakes cannot resist ('' when they resist both).
-
-    :param x: the scalars of :func:`kernels.paper_estimate`
-    """
-    if v_norm > 0.0 and not x[6] > 0.0:
-        return f'the brakes cannot resist translation along the command (F_max = {x[0]:.4g} N)'
-    if w_norm > 0.0 and not x[7] > 0.0:
-        return f'the brakes cannot resist rotation about the command (T_max = {x[1]:.4g} N m)'
+def _no_resistance(s: kernels.PaperScalars) -> str:
+    """Say which commanded part the paper's brakes cannot resist ('' when they resist both)."""
+    if s.v_norm > 0.0 and not s.v_max > 0.0:
+        return f'the brakes cannot resist translation along the command (F_max = {s.f_max:.4g} N)'
+    if s.w_norm > 0.0 and not s.w_max > 0.0:
+        return f'the brakes cannot resist rotation about the command (T_max = {s.t_max:.4g} N m)'
     return ''
 
 
@@ -162,8 +150,16 @@ class Governor:
         self.arm = arm
         self.config = config
         self._stopper = None
-        self._packed = None
-        self._packed_for = None
+        self._settings_for = None
+        self._law = None
+        self._paper = None
+
+    def _settings(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the kernels' view of the configuration, made again when it is replaced."""
+        if self._settings_for is not self.config:
+            cfg = self.config
+            self._law, self._paper, self._settings_for = law_of(cfg), paper_inputs(cfg), cfg
+        return self._law, self._paper
 
     def warm(self) -> None:
         """
@@ -188,26 +184,22 @@ class Governor:
         :param direction: a non-zero twist ``[v; w]`` [m/s, rad/s]
         """
         cfg = self.config
-        base, payload = cfg.base, cfg.payload
-        qdot, residual, brake, wrench, x = kernels.paper_estimate(
-            state.jacobian, jinv, direction, cfg.brake_torques, base.mass, base.com,
-            base.inertia, payload.mass, payload.com, payload.inertia, state.rot_base_command,
-            state.rot_tool_command, state.tip_in_base, cfg.stop_distance, cfg.stop_angle,
-            SIGN_ZERO_RELATIVE, cfg.joint_rate_limits)
-        est = _estimate(qdot, residual, brake, wrench, x, math.nan)
-        v_norm, w_norm, rate_bound = x[9], x[10], x[11]
-        why = self._unusable(residual, x[8])
+        qdot, residual, brake, wrench, s = kernels.paper_estimate(
+            state.jacobian, jinv, direction, self._settings()[1], state.tip_in_base,
+            state.rot_base_command, state.rot_tool_command)
+        est = _estimate(qdot, residual, brake, wrench, s)
+        why = self._unusable(residual, s.rate_sum)
         if not why:
             if cfg.estimator == 'braked_stop':
-                est, why = self._braked_stop(state, est, v_norm, w_norm)
+                est, why = self._braked_stop(state, est, s.v_norm, s.w_norm)
             else:
-                est.scale_limit, why = self._paper_scale(x, v_norm, w_norm)
+                est.scale_limit, why = self._paper_scale(s)
         why = why or self._no_finite_speed(est.scale_limit)
         if why:
             return Allowed(0.0, est, 'estimator', why)
-        scale, binding = kernels.cap_scale(est.scale_limit, v_norm, w_norm,
+        scale, binding = kernels.cap_scale(est.scale_limit, s.v_norm, s.w_norm,
                                            cfg.max_linear_speed, cfg.max_angular_speed,
-                                           rate_bound)
+                                           s.rate_bound)
         return Allowed(scale, est, BINDINGS[binding], '')
 
     def _unusable(self, residual: float, total: float) -> str:
@@ -225,16 +217,12 @@ class Governor:
             return ''
         return f'{self.config.estimator} gave no finite speed ({scale_limit!r})'
 
-    def _paper_scale(self, x: np.ndarray, v_norm: float, w_norm: float) -> Tuple[float, str]:
-        """
-        Return the paper's allowed scale (delay and margin included), or why there is none.
-
-        :param x: the scalars of :func:`kernels.paper_estimate`
-        """
+    def _paper_scale(self, s: kernels.PaperScalars) -> Tuple[float, str]:
+        """Return the paper's allowed scale (delay and margin included), or why there is none."""
         cfg = self.config
-        scale = kernels.paper_scale(v_norm, w_norm, x[6], x[7], cfg.stop_distance,
+        scale = kernels.paper_scale(s.v_norm, s.w_norm, s.v_max, s.w_max, cfg.stop_distance,
                                     cfg.stop_angle, cfg.brake_delay, cfg.speed_margin)
-        return scale, _no_resistance(x, v_norm, w_norm) if math.isnan(scale) else ''
+        return scale, _no_resistance(s) if math.isnan(scale) else ''
 
     def _braked_stop(self, state: ArmState, est: Estimate, v_norm: float, w_norm: float):
         """Return the ``braked_stop`` estimate with its allowed scale, or why not."""
@@ -267,95 +255,38 @@ class Governor:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.arm.n,) or not kernels.all_finite(q):
             return zero(ERROR, 'non-finite joint state')
-        if self.config.estimator == 'paper':
-            return self._compiled_step(q, cmd)
         return self._step(q, cmd)
 
-    def _compiled_step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
-        """
-        Govern one validated command with the paper's estimator in one compiled call.
-
-        :func:`kernels.paper_step` is :meth:`_step` compiled: ``test_governor`` holds the two
-        equal, reasons included: a refused direction is worded by the checks of :meth:`allowed`.
-        """
-        cfg = self.config
-        if self._packed_for is not cfg:
-            self._packed, self._packed_for = pack_parameters(cfg), cfg
-        code, out, max_safe, scale, limited, allowed, binding, full, v_max, w_max, \
-            scale_limit, qdot, residual, brake, wrench, x = kernels.paper_step(
-                *self.arm.frame_data(q), cmd, self._packed)
-        if code == kernels.NO_MOTION:
-            return zero(OK, 'no motion commanded')
-        if code == kernels.NON_FINITE_JACOBIAN:
-            return zero(ERROR, 'non-finite Jacobian')
-        if code == kernels.REFUSED:
-            return zero(ERROR, self._unusable(residual, x[8]) or
-                        _no_resistance(x, x[9], x[10]) or self._no_finite_speed(scale_limit))
-        est = _estimate(qdot, residual, brake, wrench, x, scale_limit)
-        if cfg.mode == 'clip':
-            note = 'clipped' if allowed < 1 else ''
-        else:
-            note = _FULL_NOTES[full]
-        return _governed(out, max_safe, scale, limited, BINDINGS[binding], note, v_max, w_max,
-                         est)
-
     def _step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
-        """Govern one validated command: the readable path, and the only one of braked_stop."""
-        cfg = self.config
-        if cfg.mode == 'clip':
-            intent = cmd
-        else:
-            stick, intent = kernels.stick_intent(cmd, cfg.linear_full_scale,
-                                                 cfg.angular_full_scale, cfg.max_linear_speed,
-                                                 cfg.max_angular_speed)
-        if not intent.any():
+        """Govern one validated command: the law, for every estimator."""
+        law, _ = self._settings()
+        stick, intent = kernels.stick_intent(cmd, law)
+        if not kernels.any_nonzero(intent):
             return zero(OK, 'no motion commanded')
         state = self.arm.state(q)
-        if not math.isfinite(state.jacobian.sum()):
+        if not kernels.all_finite(state.jacobian.ravel()):
             return zero(ERROR, 'non-finite Jacobian')
-        jinv = kernels.damped_pinv(state.jacobian, cfg.singularity_damping)
+        jinv = kernels.damped_pinv(state.jacobian, self.config.singularity_damping)
         first = self.allowed(state, jinv, intent)
         if first.scale <= 0.0:
             return zero(ERROR, first.reason)
-        if cfg.mode == 'clip':
-            return self._finish(cmd, cmd, first, first, 'clipped' if first.scale < 1 else '')
-        candidate, request, why = self._mode_candidate(stick, first.scale * intent)
-        if not candidate.any():
+        candidate, request, full = kernels.mode_candidate(stick, first.scale * intent, law)
+        if not kernels.any_nonzero(candidate):
             return zero(OK, 'no motion commanded')
         ratio = kernels.parallel_ratio(candidate, intent)
         if ratio > 0.0:
-            # Same direction: the allowed multiple only changes with the length.
+            # same direction: the allowed multiple only changes with the length
             second = Allowed(first.scale * ratio, first.estimate, first.binding, first.reason)
         else:
             second = self.allowed(state, jinv, candidate)
-        if second.scale <= 0.0:
-            return zero(ERROR, second.reason)
-        return self._finish(candidate, request, first, second, why)
-
-    def _mode_candidate(self, stick: np.ndarray,
-                        fastest: np.ndarray) -> Tuple[np.ndarray, np.ndarray, str]:
-        """
-        Return the mode's output before the final check, what it asked for, and a note.
-
-        Each of the translation and rotation sticks keeps its direction. ``proportional``: the
-        deflection times that part's maximum safe speed. ``full_deflection``: at or beyond the
-        threshold the maximum safe speed, below it the nominal speed (never above the maximum).
-
-        :param stick: the translation and rotation deflections, clipped to [-1, 1]
-        :param fastest: the fastest allowed twist along the stick's direction; its two parts'
-            lengths are each stick's maximum safe speed
-        """
-        cfg = self.config
-        candidate, asked, full = kernels.mode_candidate(
-            stick, fastest, _MODES[cfg.mode], cfg.full_deflection_threshold,
-            cfg.nominal_linear_speed, cfg.nominal_angular_speed)
-        return candidate, asked, _FULL_NOTES[full]
-
-    def _finish(self, candidate: np.ndarray, request: np.ndarray, first: Allowed,
-                second: Allowed, note: str) -> Governed:
-        """Apply the final allowed scale and fill in the status."""
+            if second.scale <= 0.0:
+                return zero(ERROR, second.reason)
         out, max_safe, scale, limited = kernels.finish(candidate, request, second.scale,
                                                        _UNLIMITED)
+        if self.config.mode == 'clip':
+            note = 'clipped' if first.scale < 1 else ''
+        else:
+            note = _FULL_NOTES[full]
         return _governed(out, max_safe, scale, limited, second.binding, note,
                          first.estimate.v_max, first.estimate.w_max, second.estimate)
 
@@ -446,7 +377,7 @@ def build_governor(config: GovernorConfig) -> Governor:
     """
     Return a governor for a configuration, loading its URDF.
 
-    :raises rms_rate_governor.model.ModelError: when the URDF or names do not fit
+    :raises rms_rate_governor.core.model.ModelError: when the URDF or names do not fit
     """
     arm = ArmModel(urdf_text(config), config.joint_names, config.base_frame, config.tool_frame,
                    config.command_frame)

@@ -12,6 +12,8 @@ topic has a subscriber and every recorded topic a publisher, so no message is lo
 Recorded topics go to a new MCAP bag, stamped with the bag time at receipt, so the recording
 shares the played bag's time base; recording goes on for ``--tail`` seconds after the last
 message.
+
+Layer: bags (rosbag2 tools; uses the core).
 """
 
 import argparse
@@ -28,7 +30,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from .bags import bag_topics, BagWriter, qos as bag_qos, read_bag
+from .rosbag import bag_topics, BagWriter, qos as bag_qos, read_bag
 
 _PLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 _RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
