@@ -137,7 +137,7 @@ def summary(run: dict) -> str:
 
 
 def table(r: dict) -> str:
-    """Return the README's performance table for the results."""
+    """Return the performance table of docs/performance.md for the results."""
     def f(x, digits=3):
         return 'n/a' if x is None else f'{x:.{digits}f}'
 

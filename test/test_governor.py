@@ -20,8 +20,8 @@ def srms_governor(**overrides):
     """
     Return the bundled SRMS governor with the paper's estimator unless told otherwise.
 
-    The worked examples, the square-root scalings and the compiled step are the paper's law in
-    closed form; the properties every estimator must have are parametrized over both.
+    The worked examples and the square-root scalings are the paper's law in closed form; the
+    properties every estimator must have are parametrized over both.
     """
     overrides.setdefault('estimator', 'paper')
     return helpers.srms_governor(**overrides)
@@ -248,6 +248,27 @@ def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
     parallel_part(out.twist, reachable)
     out = five.step(q5, lost)
     assert out.level == ERROR and 'not reachable' in out.reason
+
+
+@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
+@pytest.mark.parametrize('mode', ['clip', 'proportional'])
+def test_a_command_too_small_to_have_a_direction_is_no_motion(mode, estimator):
+    # its square underflows to zero: no direction, so nothing to govern (and no division by 0)
+    gov = srms_governor(mode=mode, estimator=estimator)
+    for tiny in (1e-170, 1e-200, 5e-324):
+        out = gov.step(CONFIG_2, [tiny, 0.0, 0.0, 0.0, 0.0, tiny])
+        assert (out.level, out.reason) == (OK, 'no motion commanded') and not out.twist.any()
+
+
+def test_an_internal_failure_gives_zero_with_the_reason():
+    gov = srms_governor()
+
+    def broken(*args):
+        raise FloatingPointError('injected')
+    gov.allowed = broken
+    out = gov.step(CONFIG_2, [0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert out.level == ERROR and not out.twist.any() and not out.max_safe.any()
+    assert out.reason == 'internal error: FloatingPointError: injected'
 
 
 def test_an_estimator_without_a_finite_speed_gives_zero():

@@ -8,7 +8,10 @@ import sys
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-LINT = os.path.join(os.path.dirname(sys.executable), 'lint-imports')
+# next to the interpreter in .venv/; on the PATH elsewhere (colcon: pip install import-linter)
+LINT = shutil.which('lint-imports', path=os.path.dirname(sys.executable)) or \
+    shutil.which('lint-imports')
+pytestmark = pytest.mark.skipif(LINT is None, reason='lint-imports (import-linter) not installed')
 
 
 def lint(root):

@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from rms_rate_governor import bag_gen  # noqa: E402, I100
+from rms_rate_governor.bags import generate as bag_gen  # noqa: E402, I100
 from rms_rate_governor.bags.report import analyse, load  # noqa: E402
 from rms_rate_governor.core.governor import build_governor  # noqa: E402
 from rms_rate_governor.core.params import build_config, load_yaml_parameters  # noqa: E402

@@ -119,7 +119,7 @@ def stick(t: float, seed: int) -> np.ndarray:
     Return the scripted deflection with a seeded tremor on the deflected axes.
 
     The tremor is relative (1.5 %), so released axes stay exactly zero: a cross-axis component
-    would make the command a combined one (see the README on combined commands).
+    would make the command a combined one (docs/algorithm.md, step 6 of the law).
     """
     u = session.deflection(t)
     return np.clip(u * (1.0 + session.wobble(t, seed, amplitude=0.015)), -1.0, 1.0)
@@ -146,7 +146,7 @@ def write_session(path: str, seed: int, governor: Governor) -> None:
                 _write_command(bag, t, u)
 
 
-# The faults bag's schedule [s]; the README and the replay tests use these times.
+# The faults bag's schedule [s]; docs/bags.md and the replay tests use these times.
 FAULTS_DURATION = 20.0
 DROPOUT = (3.0, 4.5)
 MISSING_JOINT = (6.0, 7.0)

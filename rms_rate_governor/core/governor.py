@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .braked_stop import BrakedStop, FloatingChain
 from .model import ArmModel, ArmState
-from .paper import Estimate, SIGN_ZERO_RELATIVE
+from .paper import Estimate, paper_record
 from .params import GovernorConfig
 
 OK, WARN, ERROR = 0, 1, 2
@@ -88,20 +88,21 @@ def zero(level: int, reason: str) -> Governed:
 def law_of(cfg: GovernorConfig) -> np.ndarray:
     """Return the law's settings of a configuration, the record :data:`kernels.LAW`."""
     law = np.zeros(1, kernels.LAW)
-    law[0] = (_MODES[cfg.mode], cfg.linear_full_scale, cfg.angular_full_scale,
-              cfg.max_linear_speed, cfg.max_angular_speed, cfg.full_deflection_threshold,
-              cfg.nominal_linear_speed, cfg.nominal_angular_speed, cfg.singularity_damping)
+    for name, value in (('mode', _MODES[cfg.mode]), ('linear_full_scale', cfg.linear_full_scale),
+                        ('angular_full_scale', cfg.angular_full_scale),
+                        ('max_linear', cfg.max_linear_speed),
+                        ('max_angular', cfg.max_angular_speed),
+                        ('threshold', cfg.full_deflection_threshold),
+                        ('nominal_linear', cfg.nominal_linear_speed),
+                        ('nominal_angular', cfg.nominal_angular_speed)):
+        law[name] = value
     return law
 
 
 def paper_inputs(cfg: GovernorConfig) -> np.ndarray:
     """Return what :func:`kernels.paper_estimate` reads of a configuration, as its record."""
-    base, payload = cfg.base, cfg.payload
-    inputs = np.zeros(1, kernels.paper_inputs_dtype(len(cfg.joint_names)))
-    inputs[0] = (cfg.brake_torques, base.mass, base.com, base.inertia, payload.mass,
-                 payload.com, payload.inertia, cfg.stop_distance, cfg.stop_angle,
-                 SIGN_ZERO_RELATIVE, cfg.joint_rate_limits)
-    return inputs
+    return paper_record(cfg.brake_torques, cfg.base, cfg.payload, cfg.stop_distance,
+                        cfg.stop_angle, cfg.joint_rate_limits)
 
 
 def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,
@@ -255,13 +256,17 @@ class Governor:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.arm.n,) or not kernels.all_finite(q):
             return zero(ERROR, 'non-finite joint state')
-        return self._step(q, cmd)
+        try:
+            return self._step(q, cmd)
+        except Exception as err:  # whatever fails inside, the output is zero, with why
+            return zero(ERROR, f'internal error: {type(err).__name__}: {err}')
 
     def _step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
         """Govern one validated command: the law, for every estimator."""
         law, _ = self._settings()
         stick, intent = kernels.stick_intent(cmd, law)
-        if not kernels.any_nonzero(intent):
+        # a command whose square underflows has no direction: it is none
+        if not kernels.norm_squared(intent) > 0.0:
             return zero(OK, 'no motion commanded')
         state = self.arm.state(q)
         if not kernels.all_finite(state.jacobian.ravel()):
@@ -271,7 +276,7 @@ class Governor:
         if first.scale <= 0.0:
             return zero(ERROR, first.reason)
         candidate, request, full = kernels.mode_candidate(stick, first.scale * intent, law)
-        if not kernels.any_nonzero(candidate):
+        if not kernels.norm_squared(candidate) > 0.0:
             return zero(OK, 'no motion commanded')
         ratio = kernels.parallel_ratio(candidate, intent)
         if ratio > 0.0:

@@ -27,8 +27,7 @@ import numpy as np
 LAW = np.dtype([('mode', np.int64), ('linear_full_scale', np.float64),
                 ('angular_full_scale', np.float64), ('max_linear', np.float64),
                 ('max_angular', np.float64), ('threshold', np.float64),
-                ('nominal_linear', np.float64), ('nominal_angular', np.float64),
-                ('damping', np.float64)])
+                ('nominal_linear', np.float64), ('nominal_angular', np.float64)])
 
 
 def paper_inputs_dtype(n: int) -> np.dtype:
@@ -257,7 +256,8 @@ def paper_estimate(jac, jinv, xi, prm, tip_in_base, rot_base_command, rot_tool_c
             x += jac[r, i] * qdot[i]
         res += x * x
         norm += xi[r] * xi[r]
-    residual = math.sqrt(res) / math.sqrt(norm)
+    # a direction whose square underflows has no residual to speak of: unusable
+    residual = math.sqrt(res) / math.sqrt(norm) if norm > 0.0 else math.inf
     brake = brake_vector(prm.torques, qdot, prm.sign_zero)
     wrench = np.zeros(6)
     for r in range(6):
@@ -336,7 +336,7 @@ def stick_intent(cmd, law):
     return stick, intent
 
 
-# the modes, as Law.mode holds them
+# the modes, as LAW's mode holds them
 PROPORTIONAL, FULL_DEFLECTION, CLIP = 0, 1, 2
 
 
@@ -496,9 +496,9 @@ def all_finite(x):
 
 
 @numba.njit(cache=True)
-def any_nonzero(x):
-    """Return whether any element of a vector is not zero."""
+def norm_squared(x):
+    """Return the sum of the squares of a vector's elements."""
+    total = 0.0
     for v in x:
-        if v != 0.0:
-            return True
-    return False
+        total += v * v
+    return total

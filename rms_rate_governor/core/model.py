@@ -158,7 +158,7 @@ class ArmModel:
 
     def frame_data(self, q: np.ndarray):
         """
-        Run pinocchio's kinematics at ``q``: what :meth:`state` and the compiled step start from.
+        Run pinocchio's kinematics at ``q``: what :meth:`state` starts from.
 
         :param q: joint positions in ``joint_names`` order [rad or m]
         :returns: the world-aligned Jacobians of the tool and base frames (columns in

@@ -76,6 +76,30 @@ class Estimate:
     bound_by: str = ''
 
 
+def paper_record(torques, base: MassProperties, payload: MassProperties, stop_distance: float,
+                 stop_angle: float, joint_rate_limits) -> np.ndarray:
+    """
+    Return what :func:`kernels.paper_estimate` reads, as its record.
+
+    :param torques: brake slip torque per joint [N m]
+    :param base: base mass properties, base frame
+    :param payload: payload mass properties, tool frame
+    :param stop_distance: allowed tip travel [m]
+    :param stop_angle: allowed rotation [rad]
+    :param joint_rate_limits: per joint [rad/s] (inf: none)
+    """
+    torques = np.asarray(torques, dtype=float)
+    record = np.zeros(1, kernels.paper_inputs_dtype(torques.size))
+    for name, value in (('torques', torques), ('base_mass', base.mass), ('base_com', base.com),
+                        ('base_inertia', base.inertia), ('payload_mass', payload.mass),
+                        ('payload_com', payload.com), ('payload_inertia', payload.inertia),
+                        ('stop_distance', stop_distance), ('stop_angle', stop_angle),
+                        ('sign_zero', SIGN_ZERO_RELATIVE),
+                        ('joint_rate_limits', joint_rate_limits)):
+        record[name] = value
+    return record
+
+
 def estimate(state: ArmState, twist: np.ndarray, torques: np.ndarray, base: MassProperties,
              payload: MassProperties, stop_distance: float, stop_angle: float,
              damping: float, jinv: np.ndarray = None) -> Estimate:
@@ -95,11 +119,8 @@ def estimate(state: ArmState, twist: np.ndarray, torques: np.ndarray, base: Mass
     jac = state.jacobian
     if jinv is None:
         jinv = kernels.damped_pinv(jac, damping)
-    n = jac.shape[1]
-    inputs = np.zeros(1, kernels.paper_inputs_dtype(n))
-    inputs[0] = (torques, base.mass, base.com, base.inertia, payload.mass, payload.com,
-                 payload.inertia, stop_distance, stop_angle, SIGN_ZERO_RELATIVE,
-                 np.full(n, math.inf))
+    inputs = paper_record(torques, base, payload, stop_distance, stop_angle,
+                          np.full(jac.shape[1], math.inf))
     qdot, residual, brake, wrench, s = kernels.paper_estimate(
         jac, jinv, np.asarray(twist, dtype=float), inputs, state.tip_in_base,
         state.rot_base_command, state.rot_tool_command)

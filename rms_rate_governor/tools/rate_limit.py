@@ -140,7 +140,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.paper:
             rows = paper_rows(args.estimator)
             print(json.dumps(rows, indent=1) if args.json else
-                  'ours / paper (difference); rotation columns: see the README\n' +
+                  'ours / paper (difference); rotation columns: see docs/simulator.md\n' +
                   format_paper(rows))
             return 0
         if not args.joints:
