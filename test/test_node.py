@@ -1,5 +1,6 @@
 """The node in-process with real rclpy: overrides, set_parameters, governed commands."""
 
+import gc
 import math
 import time
 
@@ -12,7 +13,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from rms_rate_governor.core.params import ParameterError
-from rms_rate_governor.ros.node import RateGovernorNode
+from rms_rate_governor.ros.node import RateGovernorNode, settle_heap
 
 
 @pytest.fixture
@@ -251,3 +252,21 @@ def test_a_burst_faster_than_the_governor_is_governed_newest_first(context, capf
         probe.executor.remove_node(node)
         probe.destroy()
         node.destroy_node()
+
+
+def test_the_settled_heap_is_out_of_the_collectors_way(context):
+    # what exists once the node is warm is frozen: a full collection then walks only what came
+    # after (the node's main() does this before it spins)
+    node = make_node(context)
+    try:
+        settle_heap()
+        frozen = gc.get_freeze_count()
+        assert frozen > 50000, frozen
+        start = time.perf_counter()
+        gc.collect()
+        assert gc.get_freeze_count() == frozen
+    finally:
+        gc.unfreeze()
+        node.destroy_node()
+    print(f'frozen {frozen} objects; a full collection then took '
+          f'{(time.perf_counter() - start) * 1e3:.1f} ms')

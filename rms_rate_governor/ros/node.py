@@ -12,6 +12,7 @@ counted on /diagnostics (``commands_superseded``).
 Layer: ros (the node shell; uses the core).
 """
 
+import gc
 import math
 import sys
 import time
@@ -353,6 +354,19 @@ class RateGovernorNode(Node):
         self.step_ms_max = -math.inf
 
 
+def settle_heap() -> None:
+    """
+    Keep the garbage collector off everything that exists once the node is warm.
+
+    numba, pinocchio and rclpy leave about 125,000 long-lived objects on the heap, and a full
+    collection walks them all: 80 ms, measured inside the node during a replay of the bundled
+    session, a stall that no command may wait for. Frozen, they stay where they are (reference
+    counting still frees what they drop) and a full collection walks only what came after.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def main(args=None):
     """Run the rate governor node."""
     rclpy.init(args=args)
@@ -360,6 +374,7 @@ def main(args=None):
     code = 0
     try:
         node = RateGovernorNode()
+        settle_heap()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
