@@ -264,14 +264,15 @@ class Governor:
     def _step(self, q: np.ndarray, cmd: np.ndarray) -> Governed:
         """Govern one validated command: the law, for every estimator."""
         law, _ = self._settings()
-        stick, intent = kernels.stick_intent(cmd, law)
+        stick, intent, jac, tip, base_cmd, tool_cmd, jinv, finite = kernels.prepare(
+            *self.arm.frame_data(q), cmd, law, self.config.singularity_damping)
         # a command whose square underflows has no direction: it is none
         if not kernels.norm_squared(intent) > 0.0:
             return zero(OK, 'no motion commanded')
-        state = self.arm.state(q)
-        if not kernels.all_finite(state.jacobian.ravel()):
+        if not finite:
             return zero(ERROR, 'non-finite Jacobian')
-        jinv = kernels.damped_pinv(state.jacobian, self.config.singularity_damping)
+        state = ArmState(jacobian=jac, tip_in_base=tip, rot_base_command=base_cmd,
+                         rot_tool_command=tool_cmd, q=q)
         first = self.allowed(state, jinv, intent)
         if first.scale <= 0.0:
             return zero(ERROR, first.reason)

@@ -496,6 +496,26 @@ def all_finite(x):
 
 
 @numba.njit(cache=True)
+def prepare(j_tool, j_base, m_base, m_tool, m_cmd, cmd, law, damping):
+    """
+    Run the law's first part in one call: the stick, the kinematics and the pseudo-inverse.
+
+    :func:`stick_intent` of the command, :func:`relative_kinematics` from pinocchio's frame data
+    (``ArmModel.frame_data``) and, when the Jacobian is finite, :func:`damped_pinv`.
+
+    :returns: ``stick, intent, jacobian, tip_in_base, rot_base_command, rot_tool_command,
+        jinv, finite`` (``jinv`` zero when the Jacobian is not finite)
+    """
+    stick, intent = stick_intent(cmd, law)
+    jac, tip, base_cmd, tool_cmd = relative_kinematics(
+        j_tool, j_base, m_tool[:3, 3], m_base[:3, 3], m_base[:3, :3], m_tool[:3, :3],
+        m_cmd[:3, :3])
+    finite = all_finite(jac.ravel())
+    jinv = damped_pinv(jac, damping) if finite else np.zeros((jac.shape[1], jac.shape[0]))
+    return stick, intent, jac, tip, base_cmd, tool_cmd, jinv, finite
+
+
+@numba.njit(cache=True)
 def norm_squared(x):
     """Return the sum of the squares of a vector's elements."""
     total = 0.0
