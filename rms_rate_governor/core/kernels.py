@@ -7,7 +7,8 @@ Each rule of the law is one function here, written once: the stick mapping
 (:func:`stick_intent`), the modes (:func:`mode_candidate`), the joint-rate bound and the paper's
 estimate (:func:`paper_estimate`), the paper's allowed scale (:func:`paper_scale`), the caps
 (:func:`cap_scale`) and the final check (:func:`finish`). ``Governor._step`` chains them for
-every estimator. Settings come in as named records (:data:`LAW`, :func:`paper_inputs_dtype`) and
+every estimator; :func:`prepare` runs its first part (stick, kinematics, pseudo-inverse) in one
+call. Settings come in as named records (:data:`LAW`, :func:`paper_inputs_dtype`) and
 the paper's scalars go out as a named tuple (:class:`PaperScalars`).
 
 Layer: core (numpy, numba, pinocchio; no ROS).
