@@ -138,3 +138,21 @@ def change_effect(data, before: Governor, after: Governor, changed_at: float, t0
             else:
                 wrong.append(f'at {tk:.2f} s: {p} is not the new {b}')
     return early, late, wrong
+
+
+def diagnostics_values(bag: str):
+    """
+    Return ``(bag time [s], {key: value})`` of every /diagnostics status of a recorded run.
+
+    The times count from the bag's first message, as :func:`report.load` counts them.
+    """
+    from rms_rate_governor.bags.rosbag import deserialize, read_bag
+
+    out, start = [], None
+    for message in read_bag(bag):
+        start = message.timestamp if start is None else start
+        if message.topic == '/diagnostics':
+            for status in deserialize(message).status:
+                out.append(((message.timestamp - start) * 1e-9,
+                            {kv.key: kv.value for kv in status.values}))
+    return out

@@ -17,8 +17,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from replay_checks import change_effect, matches, mode_law_violations, pairs, \
-    recomputed_safe
+from replay_checks import change_effect, diagnostics_values, matches, mode_law_violations, \
+    pairs, recomputed_safe
 from rms_rate_governor.bags import generate as bag_gen
 from rms_rate_governor.bags.report import analyse, command_pairs, load
 from rms_rate_governor.ros.launch_support import replay_arguments
@@ -32,12 +32,13 @@ CHANGE_AT = 30.0
 BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 
 
-# The session runs count every answer. In 2 of 4 fresh-clone CI runs on 2026-12-13 (none of
-# the runs on a used checkout) 6 consecutive commands, 2.9 s into the session, went unanswered:
-# as if the governor's process alone stalled for longer than its default queue of 10 commands
-# (200 ms at rate 2). The governor neither collects garbage nor loads a kernel then (both
-# measured), so the cause is still open; the session runs give the command topic 2 s of room.
-# The faults run keeps the default depth, so its 1 kHz burst is still tested at depth 10.
+# The session runs count every answer. On fresh clones of this VM the governor's whole process
+# sometimes stops for 0.2 to 0.35 s a few seconds into the session (2 of 4 fresh clones on
+# 2026-12-13; on 2026-12-16 1 of 2 fresh clones and 1 of 2 runs on the working checkout): no callback runs, the diagnostics timer included, while no step takes
+# over 10 ms. Its cause is #13's to find (a full garbage collection, 80 ms, is ruled out since
+# the node freezes its heap). The session runs give the command topic 2 s of room, and count the
+# commands the node supersedes meanwhile; the faults run keeps the default depth, so its 1 kHz
+# burst is still tested at depth 10.
 SESSION_DEPTH = 'qos_overrides./rate_governor/cmd_in.subscription.depth:=100'
 
 
@@ -71,7 +72,9 @@ def run(bag, output, rate, params=(), during=None):
         replay_text = stream.read()
     assert replay.returncode == 0, replay_text
     assert code == 0, gov_text
-    return load(output), gov_text
+    data = load(output)
+    data['path'] = output
+    return data, gov_text
 
 
 def change_brakes_at(bag_time):
@@ -116,18 +119,27 @@ def session_full(tmp_path_factory):
 def test_session_full_deflection_never_above_the_safe_speed(session_full):
     data, report, _ = session_full
     assert report['above_safe'] == 0
-    # Every command answered, or superseded by a newer one answered within 0.2 s of bag time
-    # (5 commands): the governor governs the newest waiting command, so a step longer than the
-    # command period (braked_stop's take a few ms, this run plays at twice real time) answers a
-    # newer one instead. Plus one zero at the command timeout after the last. On failure, the
-    # bag times of the commands without an answer say when it happened.
+    # Every command is answered, or superseded: the governor governs the newest waiting command,
+    # so while it cannot run (a step longer than the command period, or this VM holding the
+    # process: it stopped the governor's whole executor, diagnostics timer included, for 0.35 s
+    # of wall time in one run while no step took over 10.2 ms) a newer command is answered
+    # instead. The node counts each one it supersedes: the commands without an answer must be
+    # exactly those, none lost on the way. Plus one zero at the command timeout after the last.
+    # On failure, the bag times of the commands without an answer say when it happened.
     answered = {i for i, _ in command_pairs(data)}
     t_in = data['cmd_in_t']
     unanswered = [i for i in range(len(t_in)) if i not in answered]
+    final = diagnostics_values(data['path'])[-1][1]
+    assert report['commands'] == 1525
+    assert int(final['commands']) == 1525, final
+    assert int(final['commands_superseded']) == len(unanswered), \
+        (final['commands_superseded'], [round(float(t_in[i]), 3) for i in unanswered][:20])
+    # each superseded command was followed by an answered one within 1 s of wall time (2 s of
+    # bag time at rate 2): a stall of the VM, not a governor that stopped answering
     late = [round(float(t_in[i]), 3) for i in unanswered
             if not any(j in answered for j in range(i + 1, len(t_in))
-                       if t_in[j] - t_in[i] <= 0.2)]
-    assert report['commands'] == 1525 and not late, (report['outputs'], late[:20])
+                       if t_in[j] - t_in[i] <= 2.0)]
+    assert not late, late[:20]
     assert report['outputs'] - (1525 - len(unanswered)) in (0, 1)
     assert report['limits'] == report['outputs']
     assert report['duration_s'] >= 60.0
