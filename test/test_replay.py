@@ -34,11 +34,12 @@ BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 
 # The session runs count every answer. On fresh clones of this VM the governor's whole process
 # sometimes stops for 0.2 to 0.35 s a few seconds into the session (2 of 4 fresh clones on
-# 2026-12-13; on 2026-12-16 1 of 2 fresh clones and 1 of 2 runs on the working checkout): no callback runs, the diagnostics timer included, while no step takes
-# over 10 ms. Its cause is #13's to find (a full garbage collection, 80 ms, is ruled out since
-# the node freezes its heap). The session runs give the command topic 2 s of room, and count the
-# commands the node supersedes meanwhile; the faults run keeps the default depth, so its 1 kHz
-# burst is still tested at depth 10.
+# 2026-12-13; on 2026-12-16 1 of 2 fresh clones and 1 of 2 runs on the working checkout): no
+# callback runs, the diagnostics timer included, while no step takes over 10 ms. Its cause is
+# #13's to find (a full garbage collection, 80 ms, is ruled out since the node freezes its
+# heap). The session runs give the command topic 2 s of room, and count the commands the node
+# supersedes meanwhile; the faults run keeps the default depth, so its 1 kHz burst is still
+# tested at depth 10.
 SESSION_DEPTH = 'qos_overrides./rate_governor/cmd_in.subscription.depth:=100'
 
 
@@ -231,7 +232,8 @@ def test_faults_non_finite_commands_give_zero(faults):
 def test_faults_burst_survived(faults):
     # 500 commands at 1 kHz: faster than braked_stop governs them (a few ms each). The governor
     # answers the newest waiting command and supersedes the others, so the burst's answers are
-    # in order, its last command is answered, and the commands after it are answered as before.
+    # in order, its last command (or a newer one) is answered, and the commands after it are
+    # answered as before.
     data, report, _ = faults
     t = np.array([bag_time(data, x) for x in data['cmd_out_t']])
     cmd_t = np.array([bag_time(data, x) for x in data['cmd_in_t']])
@@ -240,8 +242,10 @@ def test_faults_burst_survived(faults):
     burst = list(np.flatnonzero(in_burst))
     outputs = [answered[i] for i in burst if i in answered]
     assert len(outputs) >= 20 and outputs == sorted(outputs)
-    # the last of the burst, unless a stall kept it waiting until the next command superseded it
-    assert burst[-1] in answered or burst[-1] + 1 in answered
+    # the last of the burst is answered, or superseded by a newer command answered within 1 s
+    # (the VM can hold the process for 0.35 s, as in the session runs)
+    assert any(j in answered for j in range(burst[-1], len(cmd_t))
+               if cmd_t[j] - cmd_t[burst[-1]] <= 1.0)
     after = t > bag_gen.BURST[1] + 0.5
     assert np.sum(after) > 150 and np.any(data['cmd_out'][after])
     print(f'burst: {len(burst)} commands, {len(outputs)} answered; {report["commands"]} '
