@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .braked_stop import BrakedStop, FloatingChain
 from .model import ArmModel, ArmState
-from .paper import Estimate, paper_record
+from .paper import Estimate, estimate_of, paper_record
 from .params import GovernorConfig
 
 OK, WARN, ERROR = 0, 1, 2
@@ -105,15 +105,6 @@ def paper_inputs(cfg: GovernorConfig) -> np.ndarray:
                         cfg.stop_angle, cfg.joint_rate_limits)
 
 
-def _estimate(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,
-              s: kernels.PaperScalars) -> Estimate:
-    """Return the Estimate of :func:`kernels.paper_estimate`'s results."""
-    return Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
-                    f_max=s.f_max, t_max=s.t_max, inertia_base=s.inertia_base,
-                    inertia_payload=s.inertia_payload, t_end_linear=s.t_end_linear,
-                    t_end_angular=s.t_end_angular, v_max=s.v_max, w_max=s.w_max)
-
-
 def _no_resistance(s: kernels.PaperScalars) -> str:
     """Say which commanded part the paper's brakes cannot resist ('' when they resist both)."""
     if s.v_norm > 0.0 and not s.v_max > 0.0:
@@ -188,7 +179,7 @@ class Governor:
         qdot, residual, brake, wrench, s = kernels.paper_estimate(
             state.jacobian, jinv, direction, self._settings()[1], state.tip_in_base,
             state.rot_base_command, state.rot_tool_command)
-        est = _estimate(qdot, residual, brake, wrench, s)
+        est = estimate_of(qdot, residual, brake, wrench, s)
         why = self._unusable(residual, s.rate_sum)
         if not why:
             if cfg.estimator == 'braked_stop':

@@ -76,6 +76,15 @@ class Estimate:
     bound_by: str = ''
 
 
+def estimate_of(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,
+                s: kernels.PaperScalars) -> Estimate:
+    """Return the :class:`Estimate` of :func:`kernels.paper_estimate`'s results."""
+    return Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
+                    f_max=s.f_max, t_max=s.t_max, inertia_base=s.inertia_base,
+                    inertia_payload=s.inertia_payload, t_end_linear=s.t_end_linear,
+                    t_end_angular=s.t_end_angular, v_max=s.v_max, w_max=s.w_max)
+
+
 def paper_record(torques, base: MassProperties, payload: MassProperties, stop_distance: float,
                  stop_angle: float, joint_rate_limits) -> np.ndarray:
     """
@@ -121,10 +130,6 @@ def estimate(state: ArmState, twist: np.ndarray, torques: np.ndarray, base: Mass
         jinv = kernels.damped_pinv(jac, damping)
     inputs = paper_record(torques, base, payload, stop_distance, stop_angle,
                           np.full(jac.shape[1], math.inf))
-    qdot, residual, brake, wrench, s = kernels.paper_estimate(
+    return estimate_of(*kernels.paper_estimate(
         jac, jinv, np.asarray(twist, dtype=float), inputs, state.tip_in_base,
-        state.rot_base_command, state.rot_tool_command)
-    return Estimate(joint_rates=qdot, residual=residual, brake=brake, wrench=wrench,
-                    f_max=s.f_max, t_max=s.t_max, inertia_base=s.inertia_base,
-                    inertia_payload=s.inertia_payload, t_end_linear=s.t_end_linear,
-                    t_end_angular=s.t_end_angular, v_max=s.v_max, w_max=s.w_max)
+        state.rot_base_command, state.rot_tool_command))
