@@ -52,7 +52,7 @@ def main(n: int = 1500) -> int:
             t.angular.x, t.angular.y, t.angular.z = (float(x) for x in stick[3:])
             msg.header.stamp = node.get_clock().now().to_msg()
             start = time.perf_counter()
-            node._on_command(msg)
+            node._on_command(msg, None)
             times.append((time.perf_counter() - start) * 1e6)
         result[f'gap_{gap * 1e3:g}ms'] = {
             'median_us': float(np.median(times)), 'p99_us': float(np.percentile(times, 99))}

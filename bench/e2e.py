@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Sequence
 
 import numpy as np
 
@@ -225,6 +226,14 @@ def _rss_kb(pid: int) -> int:
     return -1
 
 
+def percentiles(latency: np.ndarray) -> dict:
+    """Return p50, p99, p99.9, max and mean of latencies [ms]."""
+    return {'p50_ms': float(np.percentile(latency, 50)),
+            'p99_ms': float(np.percentile(latency, 99)),
+            'p999_ms': float(np.percentile(latency, 99.9)), 'max_ms': float(np.max(latency)),
+            'mean_ms': float(np.mean(latency))}
+
+
 def analyse(stamps: np.ndarray, received: np.ndarray, published: int) -> dict:
     """Return latency percentiles [ms], lost messages and the backlog figures."""
     unique = np.unique(stamps)
@@ -233,8 +242,7 @@ def analyse(stamps: np.ndarray, received: np.ndarray, published: int) -> dict:
            'lost': int(published - len(unique)), 'duplicates': int(len(stamps) - len(unique))}
     if len(latency) == 0:
         return out
-    out.update(p50_ms=float(np.percentile(latency, 50)), p99_ms=float(np.percentile(latency, 99)),
-               max_ms=float(np.max(latency)), mean_ms=float(np.mean(latency)))
+    out.update(percentiles(latency))
     # backlog: messages published but not yet received, at each reception; and whether the
     # latency grows from the first tenth of the run to the last
     order = np.sort(stamps)
@@ -246,7 +254,7 @@ def analyse(stamps: np.ndarray, received: np.ndarray, published: int) -> dict:
 
 
 def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
-        raw: bool = False) -> dict:
+        raw: bool = False, params: Sequence[str] = (), attach=None) -> dict:
     """
     Run one measurement and return its figures.
 
@@ -254,7 +262,11 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
         at the end (``rss_growth_mb``)
     :param depth: history depth of the command topics, in every process (the governor through
         its ``qos_overrides`` parameters)
-    :param raw: also return the latencies [ms] under ``latency_ms`` (a numpy array)
+    :param raw: also return the latencies [ms] under ``latency_ms``, and the stamps and receive
+        times [ns, wall clock] under ``stamps_ns`` and ``received_ns`` (numpy arrays)
+    :param params: more ``name:=value`` parameters for the governor
+    :param attach: called with the node's pid and the run's scratch directory once the node has
+        started; returns processes (observers) that are interrupted (SIGINT) at the end
     """
     env = dict(os.environ)
     env['RMS_BENCH_DEPTH'] = str(depth)
@@ -265,6 +277,8 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
         argv = [_executable('rate_governor'), '--ros-args', '--params-file',
                 os.path.join(REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true',
                 '-p', 'command_timeout:=5.0']
+        for param in params:
+            argv += ['-p', param]
         for topic, kind in (('cmd_in', 'subscription'), ('cmd_out', 'publisher')):
             argv += ['-p', f'qos_overrides./rate_governor/{topic}.{kind}.depth:={depth}']
         if os.environ.get('RMS_BENCH_PROFILE'):
@@ -283,6 +297,7 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     ready = os.path.join(tmp, 'ready')
     out = os.path.join(tmp, 'latency.npz')
     under_test = start('node', argv)
+    observers = attach(under_test.pid, tmp) if attach else []
     sub = start('sub', [sys.executable, os.path.abspath(__file__), 'sub', '--topic', topic_out,
                         '--n', str(n), '--out', out, '--ready', ready])
     while not os.path.exists(ready):
@@ -303,6 +318,9 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     if rss_after:
         rss.append(_rss_kb(under_test.pid))
     sub.wait(timeout=120)
+    for observer in observers:
+        observer.send_signal(2)
+        observer.wait(30)
     under_test.send_signal(2)
     try:
         under_test.wait(10)
@@ -320,7 +338,10 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     result['other_outputs'] = int(np.count_nonzero(~counted))
     if raw:
         result['latency_ms'] = (data['received'][counted] - data['stamps'][counted]) * 1e-6
-    result.update(node=node, rate_hz=rate, depth=depth, publisher_seconds=published['seconds'],
+        result['stamps_ns'] = data['stamps'][counted]
+        result['received_ns'] = data['received'][counted]
+    result.update(node=node, rate_hz=rate, depth=depth, params=list(params), scratch=tmp,
+                  publisher_seconds=published['seconds'],
                   publisher_late=published['late_by_more_than_a_period'])
     if rss_after:
         result.update(rss_kb=rss, rss_growth_mb=(rss[-1] - rss[0]) / 1024.0)

@@ -237,6 +237,8 @@ def test_a_burst_faster_than_the_governor_is_governed_newest_first(context, capf
         final = values[-1]
         assert int(final['commands']) == len(burst)
         assert int(final['commands_superseded']) == len(burst) - len(answers) > 0
+        # and none dropped: the queue (depth 10) never held more than the 4 of a step
+        assert final['commands_dropped'] == '0'
         # Governor.step's time: the double's 4 ms at least, in every message after a step
         assert float(final['step_ms_last']) >= 4.0
         maxima = [float(v['step_ms_max']) for v in values]
@@ -248,6 +250,102 @@ def test_a_burst_faster_than_the_governor_is_governed_newest_first(context, capf
             print(f'burst of {len(burst)}: {len(answers)} answered, '
                   f'{final["commands_superseded"]} superseded, '
                   f'step_ms_last {final["step_ms_last"]}, step_ms_max {maxima}')
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()
+
+
+def test_commands_a_full_queue_drops_are_counted(context):
+    """
+    A queue that overflows while the governor is busy: the dropped commands are counted.
+
+    The core's test double holds its first step for 30 commands, published one per ms while it
+    runs. ``~/cmd_in`` keeps the newest 10 (the default depth), so at least 20 never reach the
+    node; it counts them from the gaps in the probe's sequence numbers. Asserted: answers,
+    superseded and dropped add up to the commands sent, with at least 20 dropped, and the
+    newest command answered.
+    """
+    burst = [Time(sec=2000 + k) for k in range(31)]
+    command = (0.5, 0, 0, 0, 0, 0)
+    node = make_node(context, mode='proportional', stamped=True, estimator='paper')
+    probe = Probe(context, stamped=True)
+    probe.executor.add_node(node)
+    pending = list(burst[1:])
+    real_step = node.governor.step
+
+    def held_step(*args):
+        while pending:
+            time.sleep(0.001)
+            probe.command(command, stamp=pending.pop(0))
+        time.sleep(0.05)
+        return real_step(*args)
+
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        assert probe.wait_for(lambda: node.cmd_sub.get_publisher_count() == 1, 5.0)
+        node.governor.step = held_step
+        stamps = {(t.sec, t.nanosec): k for k, t in enumerate(burst)}
+        before = len(probe.outputs)
+        t0 = time.monotonic()
+        probe.command(command, stamp=burst[0])
+
+        def answers():
+            return [stamps.get((o[2].header.stamp.sec, o[2].header.stamp.nanosec))
+                    for o in probe.outputs[before:]]
+
+        assert probe.wait_for(lambda: len(burst) - 1 in answers(), 10.0)
+        done = time.monotonic()
+        assert probe.wait_for(lambda: any(d[0] > done for d in probe.diagnostics), 3.0)
+        got = [k for k in answers() if k is not None]
+        assert got == sorted(set(got)) and got[0] == 0
+        final = [d[3] for d in probe.diagnostics if d[0] > t0][-1]
+        received, dropped = int(final['commands']), int(final['commands_dropped'])
+        assert received + dropped == len(burst), final
+        assert int(final['commands_superseded']) + dropped == len(burst) - len(got), final
+        assert dropped >= len(burst) - 1 - 10, final
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()
+
+
+def test_a_command_waiting_when_the_timeout_fires_is_governed_not_zeroed(context):
+    """
+    A step longer than ``command_timeout`` with the next command already waiting: no zero.
+
+    The double holds the first step for 0.4 s (the timeout is 0.25 s) and publishes the next
+    command meanwhile, so when the step ends the watchdog is due and a command is waiting. The
+    outputs must be the two answers, in order, with no timeout zero between them; the timeout's
+    zero comes only after the last.
+    """
+    first, second = Time(sec=3000), Time(sec=3001)
+    command = (0.5, 0, 0, 0, 0, 0)
+    node = make_node(context, mode='proportional', stamped=True, estimator='paper')
+    probe = Probe(context, stamped=True)
+    probe.executor.add_node(node)
+    real_step = node.governor.step
+    calls = []
+
+    def held_step(*args):
+        calls.append(1)
+        if len(calls) == 1:
+            probe.command(command, stamp=second)
+            time.sleep(0.4)
+        return real_step(*args)
+
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        node.governor.step = held_step
+        before = len(probe.outputs)
+        probe.command(command, stamp=first)
+        assert probe.wait_for(lambda: len(probe.outputs) >= before + 3, 5.0)
+        probe.spin_for(0.1)
+        stamps = [(o[2].header.stamp.sec, o[1] == (0.0,) * 6) for o in probe.outputs[before:]]
+        assert stamps[:2] == [(3000, False), (3001, False)], stamps
+        assert len(stamps) == 3 and stamps[2][1], stamps
     finally:
         probe.executor.remove_node(node)
         probe.destroy()

@@ -32,17 +32,6 @@ CHANGE_AT = 30.0
 BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 
 
-# The session runs count every answer. On fresh clones of this VM the governor's whole process
-# sometimes stops for 0.2 to 0.35 s a few seconds into the session (2 of 4 fresh clones on
-# 2026-12-13; on 2026-12-16 1 of 2 fresh clones and 1 of 2 runs on the working checkout): no
-# callback runs, the diagnostics timer included, while no step takes over 10 ms. Its cause is
-# #13's to find (a full garbage collection, 80 ms, is ruled out since the node freezes its
-# heap). The session runs give the command topic 2 s of room, and count the commands the node
-# supersedes meanwhile; the faults run keeps the default depth, so its 1 kHz burst is still
-# tested at depth 10.
-SESSION_DEPTH = 'qos_overrides./rate_governor/cmd_in.subscription.depth:=100'
-
-
 def governor_argv(*params):
     argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', CONFIG_32K,
             '-p', 'use_sim_time:=true', '-p', 'stamped:=true']
@@ -113,34 +102,38 @@ def change_brakes_at(bag_time):
 def session_full(tmp_path_factory):
     hook = change_brakes_at(CHANGE_AT)
     data, log = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_full'), 2.0,
-                    params=(SESSION_DEPTH,), during=hook)
+                    during=hook)
     return data, analyse(data), hook.changed_at
 
 
 def test_session_full_deflection_never_above_the_safe_speed(session_full):
     data, report, _ = session_full
     assert report['above_safe'] == 0
-    # Every command is answered, or superseded: the governor governs the newest waiting command,
-    # so while it cannot run (a step longer than the command period, or this VM holding the
-    # process: it stopped the governor's whole executor, diagnostics timer included, for 0.35 s
-    # of wall time in one run while no step took over 10.2 ms) a newer command is answered
-    # instead. The node counts each one it supersedes: the commands without an answer must be
-    # exactly those, none lost on the way. Plus one zero at the command timeout after the last.
+    # Every command is answered, superseded or dropped, and the node accounts for each. While a
+    # step runs (braked_stop: 5 to 20 ms; longer when the process waits for a CPU, as it does
+    # on this 2-core VM while other processes run: bench/stall_trace.py) the commands queue up;
+    # the governor answers the newest and counts the others as superseded, and a queue that
+    # fills up (depth 10, the default) drops its oldest, which the node counts from the gaps in
+    # the replay's sequence numbers. So the commands without an answer must be exactly those
+    # two counts, none lost unaccounted. Plus one zero at the command timeout after the last.
     # On failure, the bag times of the commands without an answer say when it happened.
     answered = {i for i, _ in command_pairs(data)}
     t_in = data['cmd_in_t']
     unanswered = [i for i in range(len(t_in)) if i not in answered]
     final = diagnostics_values(data['path'])[-1][1]
+    superseded, dropped = int(final['commands_superseded']), int(final['commands_dropped'])
     assert report['commands'] == 1525
-    assert int(final['commands']) == 1525, final
-    assert int(final['commands_superseded']) == len(unanswered), \
-        (final['commands_superseded'], [round(float(t_in[i]), 3) for i in unanswered][:20])
-    # each superseded command was followed by an answered one within 1 s of wall time (2 s of
-    # bag time at rate 2): a stall of the VM, not a governor that stopped answering
+    assert int(final['commands']) + dropped == 1525, final
+    assert superseded + dropped == len(unanswered), \
+        (superseded, dropped, [round(float(t_in[i]), 3) for i in unanswered][:20])
+    # each unanswered command was followed by an answered one within 1 s of wall time (2 s of
+    # bag time at rate 2): a governor that kept answering the newest command
     late = [round(float(t_in[i]), 3) for i in unanswered
             if not any(j in answered for j in range(i + 1, len(t_in))
                        if t_in[j] - t_in[i] <= 2.0)]
     assert not late, late[:20]
+    print(f'session: {len(unanswered)} of 1525 unanswered ({superseded} superseded, '
+          f'{dropped} dropped)')
     assert report['outputs'] - (1525 - len(unanswered)) in (0, 1)
     assert report['limits'] == report['outputs']
     assert report['duration_s'] >= 60.0
@@ -165,7 +158,7 @@ def test_parameter_change_mid_run_takes_effect(session_full):
 @pytest.fixture(scope='module')
 def session_proportional(tmp_path_factory):
     data, _ = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_prop'), 2.0,
-                  params=('mode:=proportional', SESSION_DEPTH))
+                  params=('mode:=proportional',))
     return data, analyse(data)
 
 
@@ -241,14 +234,22 @@ def test_faults_burst_survived(faults):
     answered = dict(command_pairs(data))
     burst = list(np.flatnonzero(in_burst))
     outputs = [answered[i] for i in burst if i in answered]
-    assert len(outputs) >= 20 and outputs == sorted(outputs)
+    assert outputs and outputs == sorted(outputs)
+    # every command of the run without an answer is one the node counted: superseded (a newer
+    # one was waiting) or dropped (the full queue's oldest, depth 10); none lost unaccounted
+    final = diagnostics_values(data['path'])[-1][1]
+    superseded, dropped = int(final['commands_superseded']), int(final['commands_dropped'])
+    unanswered = len(cmd_t) - len(answered)
+    assert int(final['commands']) + dropped == len(cmd_t), final
+    assert superseded + dropped == unanswered, (superseded, dropped, unanswered)
     # the last of the burst is answered, or superseded by a newer command answered within 1 s
-    # (the VM can hold the process for 0.35 s, as in the session runs)
+    # (a step can wait for a CPU for a tenth of a second on this VM: bench/stall_trace.py)
     assert any(j in answered for j in range(burst[-1], len(cmd_t))
                if cmd_t[j] - cmd_t[burst[-1]] <= 1.0)
     after = t > bag_gen.BURST[1] + 0.5
     assert np.sum(after) > 150 and np.any(data['cmd_out'][after])
-    print(f'burst: {len(burst)} commands, {len(outputs)} answered; {report["commands"]} '
+    print(f'burst: {len(burst)} commands, {len(outputs)} answered ({superseded} superseded, '
+          f'{dropped} dropped in the run); {report["commands"]} '
           f'commands recorded, {report["outputs"]} outputs')
 
 

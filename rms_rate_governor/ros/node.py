@@ -7,7 +7,9 @@ maximum safe twist and /diagnostics. All arithmetic is in the core.
 Commands that arrive faster than the core governs them are not queued up: each time the node
 governs, it takes every command already waiting and governs the newest, with the newest joint
 state (the joint states waiting too are taken first). The older commands get no output; they are
-counted on /diagnostics (``commands_superseded``).
+counted on /diagnostics (``commands_superseded``). So are the commands that never reached the node
+(``commands_dropped``): the oldest of a full ``~/cmd_in`` queue (keep-last) while the node was
+busy, or lost on the way, seen as gaps in the publisher's sequence numbers.
 
 Layer: ros (the node shell; uses the core).
 """
@@ -132,6 +134,9 @@ class RateGovernorNode(Node):
         self.timed_out = True
         self.commands = 0
         self.superseded = 0
+        self.dropped = 0
+        # the last command's publication sequence number (None: none yet, or not one publisher)
+        self.last_sequence = None
         # Governor.step of the last governed command and the longest since the last
         # /diagnostics message [ms]; -inf (published as nan) when there is none
         self.step_ms_last = -math.inf
@@ -211,7 +216,7 @@ class RateGovernorNode(Node):
         if why:
             self._log_throttled('warning', f'dropped joint state: {why}')
 
-    def _on_command(self, msg) -> None:
+    def _on_command(self, msg, info) -> None:
         """
         Govern the newest command: ``msg``, or the last of those already waiting behind it.
 
@@ -222,13 +227,16 @@ class RateGovernorNode(Node):
         the governor, nothing is waiting and ``msg`` is governed at once.
 
         :param msg: the command the executor took (Twist, or TwistStamped with ``stamped``)
+        :param info: its message info (rclpy's dict: ``publication_sequence_number``...)
         """
         superseded = 0
+        self._count_dropped(info)
         while True:
-            newer = self._take_command()
-            if newer is None:
+            taken = self._take_command()
+            if taken is None:
                 break
-            msg = newer
+            msg = taken[0]
+            self._count_dropped(taken[1])
             superseded += 1
         self.commands += 1 + superseded
         # and the newest joint state: those that arrived meanwhile wait behind this callback
@@ -244,10 +252,29 @@ class RateGovernorNode(Node):
         self._govern(msg)
 
     def _take_command(self):
-        """Return the next command waiting on ``~/cmd_in``, or None at once when there is none."""
+        """Return the next (command, info) waiting on ``~/cmd_in``, or None at once."""
         with self.cmd_sub.handle:
-            taken = self.cmd_sub.handle.take_message(self.msg_type, self.cmd_sub.raw)
-        return None if taken is None else taken[0]
+            return self.cmd_sub.handle.take_message(self.msg_type, self.cmd_sub.raw)
+
+    def _count_dropped(self, info) -> None:
+        """
+        Count the commands skipped before this one in its publisher's sequence numbers.
+
+        Sequence numbers are per publisher and the message info does not say which, so gaps are
+        counted only while ``~/cmd_in`` has one publisher (a twist_mux or a teleop node upstream,
+        as usual); with several, their numbers interleave and nothing is counted.
+        """
+        sequence = info.get('publication_sequence_number') if info else None
+        if not sequence or self.cmd_sub.get_publisher_count() != 1:
+            self.last_sequence = None
+            return
+        last, self.last_sequence = self.last_sequence, sequence
+        if last is not None and sequence > last + 1:
+            self.dropped += sequence - last - 1
+            self._log_throttled('warning', f'{sequence - last - 1} commands never reached the '
+                                           f'node ({self.dropped} in all): its ~/cmd_in queue '
+                                           'was full, or they were lost on the way',
+                                key='dropped')
 
     def _take_joint_states(self) -> None:
         """Take every joint state waiting on ``joint_states``, in order, without waiting."""
@@ -285,9 +312,20 @@ class RateGovernorNode(Node):
                       else None)
 
     def _watchdog(self) -> None:
+        """
+        Publish one zero once no command has come for ``command_timeout``.
+
+        A command may be waiting while the timer fires at the same time (the executor runs
+        timers first after a long step, or after the process waited for a CPU): that command is
+        governed instead, so a stream that merely arrived late is not cut by a spurious zero.
+        """
         if self.timed_out or self.last_command_time is None:
             return
         if self._now() - self.last_command_time > self.config.command_timeout:
+            waiting = self._take_command()
+            if waiting is not None:
+                self._on_command(*waiting)
+                return
             self.timed_out = True
             self._publish(zero(OK, f'no command for {self.config.command_timeout:g} s'))
 
@@ -342,6 +380,7 @@ class RateGovernorNode(Node):
             'stop_angle_rad': _float(cfg.stop_angle),
             'commands': str(self.commands),
             'commands_superseded': str(self.superseded),
+            'commands_dropped': str(self.dropped),
             'step_ms_last': _float(self.step_ms_last),
             'step_ms_max': _float(self.step_ms_max),
         }
