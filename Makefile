@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 SOURCES := $(wildcard rms_rate_governor/*.py rms_rate_governor/*/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test bench lint clean
+.PHONY: venv demo test bench soak lint clean
 
 venv: $(STAMP)
 
@@ -37,6 +37,10 @@ test: $(STAMP)
 # Benchmarks: minutes of machine time; prints tables and writes bench/results.json.
 bench: $(STAMP)
 	$(PY) bench/run_all.py --out bench/results.json
+
+# The governor for 20 minutes at 100 Hz with faults injected; writes bench/soak/soak.{json,png}.
+soak: $(STAMP)
+	$(PY) bench/soak.py --minutes 20 --out bench/soak
 
 lint: $(STAMP)
 	$(VENV)/bin/lint-imports

@@ -1,20 +1,30 @@
 """
-All the benchmarks of issue #6 in one run: ``make bench`` (about 10 minutes on 2 cores).
+All the benchmarks in one run: ``make bench`` (about 20 minutes on 2 cores).
 
 1. core cost per command (``core.py``), 10,000 random configurations and commands, three times;
-2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, governor and pass-through
-   relay alike (``e2e.py``): at 100 Hz in 5 alternating rounds of 2,000; 1 kHz with the
-   default depth 10 and with depth 100;
+2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, the governor (its default
+   estimator, braked_stop), the governor with the paper's estimator (``governor_paper``) and
+   the pass-through relay alike (``e2e.py``): at 100 Hz in 5 alternating rounds of 2,000;
+   1 kHz with the default depth 10 and with depth 100; and 100 Hz, depth 10, with the braking
+   simulator loading both cores (``_loaded``: ``rms_brake_sim random`` on 2 processes);
 3. the governor's resident memory over 100,000 commands at 1 kHz (depth 100), from the
    10,000th command to the last.
+
+Each run keeps ``p50_ms``, ``p99_ms``, ``p999_ms``, ``max_ms`` and ``lost`` (commands without
+an answer: superseded or dropped by the governor, or lost on the way), and ``targets`` compares
+each governor with the relay of the same run: max <= 2x and p99.9 <= 1.5x the relay's, and no
+command lost at 100 Hz, depth 10.
 
 Prints a table and writes the figures as JSON (``--out``). Never run by the tests.
 """
 
 import argparse
+import contextlib
 import json
 import os
 import platform
+import signal
+import subprocess
 import sys
 import time
 
@@ -23,6 +33,26 @@ import e2e
 
 # rounds of the 100 Hz comparison
 ROUNDS = 5
+# the governor with the paper's estimator: tens of microseconds a command, so that its tail
+# shows the node's machinery (rclpy, executor, timers, DDS) rather than braked_stop's compute
+PAPER = ('estimator:=paper',)
+NODES = {'governor': ('governor', ()), 'governor_paper': ('governor', PAPER),
+         'relay': ('relay', ())}
+
+
+@contextlib.contextmanager
+def loaded():
+    """Run the braking simulator on both cores (two processes) for as long as the block lasts."""
+    sim = os.path.join(os.path.dirname(sys.executable), 'rms_brake_sim')
+    proc = subprocess.Popen([sim, 'random', '--n', '1000000', '--no-true-max', '--jobs', '2'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        time.sleep(10.0)
+        yield
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(30)
 
 
 def machine() -> dict:
@@ -65,44 +95,40 @@ def main(argv=None) -> int:
               f'p99 {results[f"core_{name}_p99_us"]:.1f} us (medians of the repeats '
               f'{", ".join(f"{m:.1f}" for m, _ in repeats)})', flush=True)
     runs = {}
-    # 100 Hz: governor and relay alternate in rounds, so that the machine's drift (this VM's
-    # latencies move by 20 % between minutes) falls on both alike
-    rounds = {'governor': [], 'relay': []}
+    # 100 Hz: the nodes alternate in rounds, so that the machine's drift (this VM's latencies
+    # move by 20 % between minutes) falls on all alike
+    rounds = {name: [] for name in NODES}
     for _ in range(ROUNDS):
-        for node in rounds:
-            rounds[node].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True))
-    for node, parts in rounds.items():
-        runs[f'{node}_100hz'] = merge(parts)
-        print(f'{node} 100hz: ' + summary(runs[f'{node}_100hz']), flush=True)
+        for name, (node, params) in NODES.items():
+            rounds[name].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True, params=params))
+    for name, parts in rounds.items():
+        runs[f'{name}_100hz'] = merge(parts)
+        print(f'{name} 100hz: ' + summary(runs[f'{name}_100hz']), flush=True)
     # 1 kHz twice: with the default depth 10, and with depth 100 on every command topic
     # (qos_overrides for the governor), what a 1 kHz stream needs on a VM that stalls
     for rate, tag, depth in ((1000.0, '1khz_depth10', 10), (1000.0, '1khz', 100)):
-        for node in ('governor', 'relay'):
-            run = e2e.run(rate, args.n, node, depth=depth)
-            runs[f'{node}_{tag}'] = run
-            print(f'{node} {tag}: ' + summary(run), flush=True)
+        for name, (node, params) in NODES.items():
+            run = e2e.run(rate, args.n, node, depth=depth, params=params)
+            runs[f'{name}_{tag}'] = run
+            print(f'{name} {tag}: ' + summary(run), flush=True)
+    # 100 Hz, depth 10, with the braking simulator on both cores
+    with loaded():
+        parts = {name: [] for name in NODES}
+        for _ in range(ROUNDS):
+            for name, (node, params) in NODES.items():
+                parts[name].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True,
+                                           params=params))
+    for name in NODES:
+        runs[f'{name}_100hz_loaded'] = merge(parts[name])
+        print(f'{name} 100hz_loaded: ' + summary(runs[f'{name}_100hz_loaded']), flush=True)
+    for run in runs.values():
+        run.pop('stamps_ns', None)
+        run.pop('received_ns', None)
     memory = e2e.run(1000.0, args.rss_n, 'governor', rss_after=10000, depth=100)
     runs['governor_rss'] = memory
     print(f'governor RSS over {args.rss_n} commands: {memory["rss_kb"]} kB', flush=True)
-    g100, r100 = runs['governor_100hz'], runs['relay_100hz']
-    g1k = runs['governor_1khz']
-    results.update(
-        e2e_100hz_p50_ms=g100.get('p50_ms'), e2e_100hz_p99_ms=g100.get('p99_ms'),
-        e2e_100hz_max_ms=g100.get('max_ms'), e2e_100hz_lost=g100.get('lost'),
-        e2e_1khz_p50_ms=g1k.get('p50_ms'), e2e_1khz_p99_ms=g1k.get('p99_ms'),
-        e2e_1khz_max_ms=g1k.get('max_ms'), e2e_1khz_lost=g1k.get('lost'),
-        e2e_1khz_backlog_max=g1k.get('backlog_max'), e2e_1khz_depth=100,
-        e2e_1khz_depth10_lost=runs['governor_1khz_depth10'].get('lost'),
-        e2e_1khz_depth10_p99_ms=runs['governor_1khz_depth10'].get('p99_ms'),
-        relay_1khz_depth10_lost=runs['relay_1khz_depth10'].get('lost'),
-        e2e_1khz_latency_growth_ms=g1k.get('latency_growth_ms'),
-        relay_100hz_p50_ms=r100.get('p50_ms'), relay_100hz_p99_ms=r100.get('p99_ms'),
-        relay_1khz_p50_ms=runs['relay_1khz'].get('p50_ms'),
-        relay_1khz_lost=runs['relay_1khz'].get('lost'),
-        governor_to_relay_p50_ratio=(g100['p50_ms'] / r100['p50_ms']
-                                     if g100.get('p50_ms') and r100.get('p50_ms') else None),
-        rss_growth_mb=memory.get('rss_growth_mb'), runs=runs,
-        wall_seconds=time.monotonic() - started)
+    results.update(rss_growth_mb=memory.get('rss_growth_mb'), runs=runs, targets=targets(runs),
+                   wall_seconds=time.monotonic() - started)
     print()
     print(table(results))
     with open(args.out, 'w', encoding='utf-8') as stream:
@@ -121,51 +147,74 @@ def merge(parts) -> dict:
             'published': sum(p['published'] for p in parts),
             'received': sum(p['received'] for p in parts),
             'lost': sum(p['lost'] for p in parts),
-            'p50_ms': float(np.percentile(latency, 50)),
-            'p99_ms': float(np.percentile(latency, 99)), 'max_ms': float(np.max(latency)),
-            'mean_ms': float(np.mean(latency)),
+            **e2e.percentiles(latency),
             'backlog_max': max(p.get('backlog_max', 0) for p in parts),
             'latency_growth_ms': max(p.get('latency_growth_ms', 0.0) for p in parts),
             'p50_ms_per_round': [p.get('p50_ms') for p in parts]}
 
 
+def targets(runs: dict) -> dict:
+    """
+    Return each governor's tail against the relay's in the same run.
+
+    ``max_ratio`` and ``p999_ratio`` are the governor's over the relay's (targets 2 and 1.5);
+    ``lost`` at 100 Hz, depth 10 (target 0).
+    """
+    out = {}
+    for governor in ('governor', 'governor_paper'):
+        for tag in ('100hz', '1khz_depth10', '1khz', '100hz_loaded'):
+            g, r = runs.get(f'{governor}_{tag}'), runs.get(f'relay_{tag}')
+            if not g or not r or not g.get('max_ms') or not r.get('max_ms'):
+                continue
+            row = {'max_ratio': g['max_ms'] / r['max_ms'],
+                   'p999_ratio': g['p999_ms'] / r['p999_ms'], 'lost': g['lost']}
+            row['met'] = bool(row['max_ratio'] <= 2.0 and row['p999_ratio'] <= 1.5 and
+                              (g['lost'] == 0 or tag not in ('100hz', '100hz_loaded')))
+            out[f'{governor}_{tag}'] = row
+    return out
+
+
 def summary(run: dict) -> str:
     """Return one line of a measurement's figures."""
     return ', '.join(f'{k} {run[k]:.3f}' if isinstance(run[k], float) else f'{k} {run[k]}'
-                     for k in ('p50_ms', 'p99_ms', 'max_ms', 'lost', 'backlog_max',
+                     for k in ('p50_ms', 'p99_ms', 'p999_ms', 'max_ms', 'lost', 'backlog_max',
                                'latency_growth_ms') if k in run)
 
 
 def table(r: dict) -> str:
     """Return the performance table of docs/performance.md for the results."""
-    def f(x, digits=3):
+    def f(x, digits=2):
         return 'n/a' if x is None else f'{x:.{digits}f}'
 
-    g100, r100 = r['runs']['governor_100hz'], r['runs']['relay_100hz']
-    g1k, r1k = r['runs']['governor_1khz'], r['runs']['relay_1khz']
+    def tail(run):
+        return (f'{f(run.get("p50_ms"))} / {f(run.get("p99_ms"))} / {f(run.get("p999_ms"))} / '
+                f'{f(run.get("max_ms"))} / {run.get("lost")}')
+
     rows = [
-        '| measurement | governor | relay | target |',
+        f'core step, paper: median / p99 {f(r["core_paper_median_us"], 1)} / '
+        f'{f(r["core_paper_p99_us"], 1)} us; braked_stop: median / p99 '
+        f'{f(r["core_braked_stop_median_us"], 1)} / {f(r["core_braked_stop_p99_us"], 1)} us',
+        '',
+        '| run | governor (braked_stop) | governor (paper) | relay |',
         '|---|---|---|---|',
-        f'| core step, paper: median / p99 [us] | {f(r["core_paper_median_us"], 1)} / '
-        f'{f(r["core_paper_p99_us"], 1)} | | median <= 50 |',
-        f'| core step, braked_stop: median / p99 [us] | {f(r["core_braked_stop_median_us"], 1)}'
-        f' / {f(r["core_braked_stop_p99_us"], 1)} | | median <= 1000 |',
     ]
-    g1k10, r1k10 = r['runs']['governor_1khz_depth10'], r['runs']['relay_1khz_depth10']
-    for tag, g, rl, target in (('100 Hz', g100, r100, 'p99 <= 2 ms'),
-                               ('1 kHz, depth 10', g1k10, r1k10, ''),
-                               ('1 kHz, depth 100', g1k, r1k, 'no loss, no growing backlog')):
-        rows.append(f'| {tag}: p50 / p99 / max [ms] | {f(g.get("p50_ms"))} / '
-                    f'{f(g.get("p99_ms"))} / {f(g.get("max_ms"))} | {f(rl.get("p50_ms"))} / '
-                    f'{f(rl.get("p99_ms"))} / {f(rl.get("max_ms"))} | {target} |')
-        rows.append(f'| {tag}: lost of {g["published"]} / largest backlog / latency growth '
-                    f'[ms] | {g.get("lost")} / {g.get("backlog_max")} / '
-                    f'{f(g.get("latency_growth_ms"))} | {rl.get("lost")} / '
-                    f'{rl.get("backlog_max")} / {f(rl.get("latency_growth_ms"))} | |')
-    rows.append(f'| governor / relay at p50, 100 Hz | {f(r["governor_to_relay_p50_ratio"], 2)} '
-                '| | <= 1.2 |')
-    rows.append(f'| RSS growth over {r["runs"]["governor_rss"]["published"]} commands [MB] | '
-                f'{f(r["rss_growth_mb"], 2)} | | < 1 |')
+    for tag, label in (('100hz', '100 Hz, depth 10'), ('1khz_depth10', '1 kHz, depth 10'),
+                       ('1khz', '1 kHz, depth 100'), ('100hz_loaded', '100 Hz, depth 10, loaded')):
+        cells = [tail(r['runs'][f'{name}_{tag}']) for name in NODES]
+        rows.append(f'| {label}: p50 / p99 / p99.9 / max [ms] / lost | ' + ' | '.join(cells) +
+                    ' |')
+    rows += ['', '| against the relay: max ratio (<= 2) / p99.9 ratio (<= 1.5) / lost (0 at '
+             '100 Hz) | governor (braked_stop) | governor (paper) |', '|---|---|---|']
+    for tag in ('100hz', '1khz_depth10', '1khz', '100hz_loaded'):
+        cells = []
+        for name in ('governor', 'governor_paper'):
+            t = r['targets'].get(f'{name}_{tag}', {})
+            cells.append(f'{f(t.get("max_ratio"))} / {f(t.get("p999_ratio"))} / '
+                         f'{t.get("lost")}: {"met" if t.get("met") else "not met"}')
+        rows.append(f'| {tag} | ' + ' | '.join(cells) + ' |')
+    rows.append('')
+    rows.append(f'RSS growth over {r["runs"]["governor_rss"]["published"]} commands: '
+                f'{f(r["rss_growth_mb"])} MB (target < 1)')
     return '\n'.join(rows)
 
 
