@@ -9,6 +9,10 @@ script's ``drive`` role and its ``listen`` role. The driver publishes stick comm
 - a 0.5 s burst at 1 kHz every 90 s (the governor supersedes what it cannot govern);
 - a parameter change every 10 s (``brake_torques`` between nominal and 0.8 x nominal).
 
+The first 3 s warm the governor up; then the commands pause for 2 s, and only what comes after
+is counted. The governor's ``~/cmd_out`` queue is 1,000 deep, so that the listener, on a busy
+machine, still gets every output (the node under test is its command side).
+
 The listener records every output (its stamp and when it came) and every /diagnostics message.
 This process samples the governor's resident memory and open file descriptors every 5 s.
 
@@ -42,8 +46,13 @@ BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 TOPIC_IN, TOPIC_OUT = '/rate_governor/cmd_in', '/rate_governor/cmd_out'
 
 
+# the first 3 s warm the governor up and are not counted; the commands stop for 2 s then, so
+# that the node's counts at 5 s are those of the warm-up alone
+WARM_UP, COUNTED_FROM = 3.0, 5.0
+
+
 def _phase(t: float, every: float, length: float) -> bool:
-    return t > 5.0 and (t % every) < length
+    return t > COUNTED_FROM and (t % every) < length
 
 
 def drive_main(args) -> int:
@@ -96,7 +105,9 @@ def drive_main(args) -> int:
             scale = 0.8 if change % 2 else 1.0
             params.set_parameters([Parameter('brake_torques', value=[scale * b for b in BRAKES])])
             next_change += CHANGE_EVERY
-        if now >= next_cmd:
+        if WARM_UP <= t < COUNTED_FROM:
+            next_cmd = start + COUNTED_FROM
+        elif now >= next_cmd:
             msg = TwistStamped()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10 ** 9)
             stick = sticks[k % len(sticks)]
@@ -170,17 +181,21 @@ def _resources(pid: int):
 
 def analyse(sent, outputs, diagnostics, samples, seconds: float) -> dict:
     """Return the soak's figures per minute and in all."""
-    stamps, at = sent[:, 0], sent[:, 1] * 1e-6
+    start_ns = sent[0, 0]
+    counted = sent[:, 1] * 1e-6 >= COUNTED_FROM
+    stamps, at = sent[counted, 0], sent[counted, 1] * 1e-6
     answer = dict(zip(outputs[:, 0].tolist(), outputs[:, 1].tolist()))
     answered = np.array([s in answer for s in stamps.tolist()])
     latency = np.array([(answer[s] - s) * 1e-6 if s in answer else np.nan
                         for s in stamps.tolist()])
     dropout = np.array([_phase(t, DROPOUT_EVERY, DROPOUT_FOR) for t in at])
     burst = np.array([_phase(t, BURST_EVERY, BURST_FOR) for t in at])
-    counts = diagnostics[-1] if len(diagnostics) else np.zeros(4, dtype=np.int64)
+    # the node's counts since the warm-up: its last /diagnostics minus its last before 5 s
+    base = diagnostics[diagnostics[:, 0] < start_ns + int(COUNTED_FROM * 1e9)]
+    base = base[-1] if len(base) else np.zeros(4, dtype=np.int64)
+    counts = diagnostics[-1] - base if len(diagnostics) else np.zeros(4, dtype=np.int64)
     superseded, dropped = int(counts[2]), int(counts[3])
     unanswered = int(np.count_nonzero(~answered))
-    start_ns = stamps[0]
     minutes = []
     for m in range(int(np.ceil(seconds / 60.0))):
         inside = (at >= 60.0 * m) & (at < 60.0 * (m + 1))
@@ -194,7 +209,8 @@ def analyse(sent, outputs, diagnostics, samples, seconds: float) -> dict:
         upto = diagnostics[diagnostics[:, 0] <= start_ns + int(60e9 * (m + 1))] \
             if len(diagnostics) else diagnostics
         if len(upto):
-            row.update(superseded_total=int(upto[-1][2]), dropped_total=int(upto[-1][3]))
+            row.update(superseded_total=int(upto[-1][2] - base[2]),
+                       dropped_total=int(upto[-1][3] - base[3]))
         in_minute = [s for s in samples if 60.0 * m <= s[0] < 60.0 * (m + 1)]
         if in_minute:
             row.update(rss_mb=in_minute[-1][1], fds=in_minute[-1][2])
@@ -280,8 +296,11 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     env.setdefault('ROS_DOMAIN_ID', str(50 + os.getpid() % 50))
     me = [sys.executable, os.path.abspath(__file__)]
+    # the outputs' queue deep enough that the listener, the instrument, gets every one of them
+    # on a busy machine (keep-last 10 would drop those it has not acknowledged yet)
     argv = [e2e._executable('rate_governor'), '--ros-args', '--params-file',
-            os.path.join(e2e.REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true']
+            os.path.join(e2e.REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true', '-p',
+            'qos_overrides./rate_governor/cmd_out.publisher.depth:=1000']
     for param in args.param:
         argv += ['-p', param]
     log = open(os.path.join(tmp, 'governor.log'), 'w')
