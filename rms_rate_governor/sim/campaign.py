@@ -18,16 +18,22 @@ Layer: sim (the MuJoCo simulator; uses the core).
 """
 
 import argparse
-from concurrent.futures import ProcessPoolExecutor
+from collections import Counter
+from importlib import metadata
 import json
 import math
+import os
+import shlex
+import signal
 import sys
+import threading
 import time
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 from .brake_sim import BrakeSim, SimOptions
+from .engine import campaign_id, CampaignError, execute, ResultsFile
 from ..core.governor import build_governor, urdf_text
 from ..core.kernels import damped_pinv
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
@@ -39,7 +45,11 @@ AXES = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
 # The simulator's precision: the tests bound the time-step and v^2-scaling errors below this.
 SIM_PRECISION = 0.005
 
+# Per process (each Dask worker has its own): governors and simulators by their parameters, and
+# what was built and run here (``cache_stats``).
 _CACHE: Dict[str, object] = {}
+_STATS: Counter = Counter()
+_BUILT: Counter = Counter()
 
 
 def _payload_config(name: str) -> Dict[str, object]:
@@ -51,7 +61,32 @@ def _cached(key: str, make):
         if len(_CACHE) > 16:
             _CACHE.clear()
         _CACHE[key] = make()
+        _STATS[key.split(' ', 1)[0] + '_builds'] += 1
+        _BUILT[key] += 1
     return _CACHE[key]
+
+
+def cache_stats() -> Dict[str, int]:
+    """
+    Return what this process built and ran for campaigns.
+
+    :returns: ``runs``; ``governor_builds`` and ``sim_builds`` (governors and ``BrakeSim``
+        built); ``sim_configurations`` (distinct simulator parameter sets built); and
+        ``most_builds_of_one`` (the most times one parameter set was built: 1 unless the
+        cache of 17 entries overflowed between its runs)
+    """
+    sims = [n for key, n in _BUILT.items() if key.startswith('sim ')]
+    return {'runs': _STATS['runs'], 'governor_builds': _STATS['governor_builds'],
+            'sim_builds': _STATS['sim_builds'], 'sim_configurations': len(sims),
+            'most_builds_of_one': max(_BUILT.values(), default=0)}
+
+
+def package_version() -> str:
+    """Return the installed rms_rate_governor's version (a Dask worker's must equal ours)."""
+    try:
+        return metadata.version('rms_rate_governor')
+    except metadata.PackageNotFoundError:
+        return 'source'
 
 
 def _governor(values: Dict[str, object]):
@@ -132,6 +167,7 @@ def run_case(case: Dict[str, object]) -> Dict[str, object]:
         ``true_max`` (bool); the estimator's own settings are in ``values``. The optional
         ``sim_values`` are the simulator's true parameters (default: ``values``).
     """
+    _STATS['runs'] += 1
     options = SimOptions(**case['options'])
     governor = _governor(case['values'])
     sim = _sim(case.get('sim_values', case['values']), options)
@@ -207,6 +243,7 @@ def paper_cases(options: SimOptions, true_max: bool = True,
                 cases.append({'values': values, 'q': np.radians(degrees).tolist(),
                               'direction': direction.tolist(), 'axis': axis,
                               'config': config, 'payload': payload,
+                              'run': f'{payload}-{config}-{axis}',
                               'old': old_v * FT if k < 3 else math.radians(old_w),
                               'options': options.__dict__, 'true_max': true_max})
     return cases
@@ -251,17 +288,27 @@ def random_cases(n: int, seed: int, options: SimOptions, true_max: bool = True,
         values.update(overrides or {})
         cases.append({'values': values, 'q': q.tolist(), 'direction': direction.tolist(),
                       'axis': 'combined', 'kind': kind,
-                      'config': f'random-{len(cases)}', 'old': None,
+                      'config': f'random-{len(cases)}', 'run': f'random-{len(cases)}',
+                      'old': None,
                       'options': options.__dict__, 'true_max': true_max})
     return cases
 
 
-def run_cases(cases: Sequence[Dict[str, object]], jobs: int = 2) -> List[Dict[str, object]]:
-    """Run cases on ``jobs`` processes (1: in this process)."""
-    if jobs <= 1:
-        return [run_case(c) for c in cases]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(run_case, cases, chunksize=1))
+def run_cases(cases: Sequence[Dict[str, object]], jobs: int = 1,
+              scheduler: Optional[str] = None) -> List[Dict[str, object]]:
+    """
+    Run cases in this process (``jobs`` 1) or on Dask; return the results in the cases' order.
+
+    :param jobs: 1: one after the other here; more: a ``LocalCluster`` of that many workers
+    :param scheduler: an existing Dask scheduler's address instead
+    """
+    results: List[Optional[Dict[str, object]]] = [None] * len(cases)
+
+    def keep(index: int, result: Dict[str, object]) -> None:
+        results[index] = result
+    execute(list(enumerate(cases)), run_case, keep, jobs, scheduler,
+            worker_check=package_version)
+    return results
 
 
 def _geomean(values: Sequence[float]) -> Optional[float]:
@@ -348,32 +395,172 @@ def format_summary(summary: Dict[str, object]) -> str:
             f'the simulator); not stopped {summary["not_stopped"]} (never counted as within)')
 
 
-def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str) -> None:
-    """Write a PNG: travel / limit and efficiency per run."""
+def rotation_share(run: Dict[str, object]) -> float:
+    """
+    Return how much of a run's direction is rotation, in units of the stop limits.
+
+    ``(|w| / stop_angle) / (|v| / stop_distance + |w| / stop_angle)`` for the direction
+    ``[v; w]``: 0 for a translation, 1 for a rotation, between for a combined direction (0.5
+    where, at any speed, the tool would cover the same share of both limits per second).
+
+    :param run: a run's result (``direction``; ``limit``, both limits for a combined run)
+    """
+    direction = np.asarray(run['direction'], dtype=float)
+    v, w = float(np.linalg.norm(direction[:3])), float(np.linalg.norm(direction[3:]))
+    if w == 0.0:
+        return 0.0
+    if v == 0.0:
+        return 1.0
+    distance, angle = run['limit']
+    return (w / angle) / (v / distance + w / angle)
+
+
+def worst_runs(runs: Sequence[Dict[str, object]], identity: Dict[str, object],
+               count: int = 10) -> List[Dict[str, object]]:
+    """
+    Return the ``count`` runs of largest travel / limit, each with the command that reruns it.
+
+    Ties (e.g. zero allowed) go to the lower efficiency, then the lower index.
+
+    :param identity: the campaign's arguments (``campaign_identity``)
+    """
+    def order(run):
+        eff = run['efficiency']
+        return (-run['ratio'], math.inf if eff is None else eff, run['index'])
+    return [{'run': r['run'], 'index': r['index'], 'kind': r['kind'], 'axis': r['axis'],
+             'payload_kg': r['payload_kg'], 'ratio': r['ratio'], 'within': r['within'],
+             'efficiency': r['efficiency'], 'allowed': r['allowed'],
+             'rerun': rerun_command(identity, r['run'])}
+            for r in sorted(runs, key=order)[:count]]
+
+
+def format_worst(worst: Sequence[Dict[str, object]]) -> str:
+    """Return the worst runs as lines of text, each with the command that reruns it."""
+    lines = []
+    for w in worst:
+        eff = 'n/a' if w['efficiency'] is None else f'{w["efficiency"]:.3f}'
+        lines.append(f'{w["run"]:>12} {w["kind"]:<11} {w["payload_kg"] / 1000.0:6.1f} t  '
+                     f'travel/limit {w["ratio"]:.4f}{"" if w["within"] else " OVER"}  '
+                     f'efficiency {eff}  $ {w["rerun"]}')
+    return '\n'.join(lines)
+
+
+def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str,
+              worst: Sequence[Dict[str, object]]) -> None:
+    """
+    Write a PNG of a campaign: what a reviewer looks at first.
+
+    Top left, the distribution of travel / limit (the larger of the two) with the limit, 1.0,
+    marked; the runs allowed no speed are counted, not drawn. Top right, the efficiency
+    (allowed / true maximum) against the direction's ``rotation_share`` (0 translation, 1
+    rotation), coloured by kind, the least efficient of each kind named; without true maxima
+    (``--no-true-max``) travel / limit instead, the largest of each kind named. Below, the
+    worst runs with the command that reruns each one alone.
+
+    :param worst: ``worst_runs``' list
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(13, 7), sharex=True)
-    x = np.arange(len(runs))
-    ratios = [r['ratio'] for r in runs]
-    top.bar(x, ratios, color=['tab:red' if v > 1.0 else 'tab:blue' for v in ratios])
-    top.axhline(1.0, color='k', lw=1)
-    top.set_ylabel('travel / limit')
-    eff = [r['efficiency'] or 0.0 for r in runs]
-    bottom.bar(x, eff, color='tab:green')
-    bottom.axhline(1.0, color='k', lw=1)
-    bottom.set_ylabel('allowed / true max')
-    short = {'roll': 'R', 'pitch': 'P', 'yaw': 'Y', 'combined': 'c', 'translation': 't',
-             'rotation': 'r'}
-    labels = [f'{r["payload_kg"] / 1000:.0f}t {r["config"]}{short.get(r["axis"], r["axis"])}'
-              if isinstance(r['config'], int) else
-              f'{r["payload_kg"] / 1000:.0f}t {short[r["kind"]]}' for r in runs]
-    bottom.set_xticks(x, labels, rotation=90, fontsize=6)
+    fig = plt.figure(figsize=(13, 9))
+    grid = fig.add_gridspec(2, 2, height_ratios=(3, 1.6))
+    hist, scatter, text = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1]), \
+        fig.add_subplot(grid[1, :])
+    moving = [r for r in runs if r['allowed'] > 0.0]
+    ratios = np.array([r['ratio'] for r in moving])
+    if ratios.size:
+        low, high = min(float(ratios.min()), 1.0), max(float(ratios.max()), 1.0)
+        pad = max(0.02 * (high - low), 0.002)
+        hist.hist(ratios, bins=np.linspace(low - pad, high + pad, 41), color='tab:blue')
+    hist.axvline(1.0, color='tab:red', lw=2, label='limit')
+    over = int(np.sum(ratios > 1.0))
+    hist.set_xlabel('travel / limit (the larger of distance and angle)')
+    hist.set_ylabel('runs')
+    hist.set_title(f'{len(moving)} runs moving, {over} over the limit; '
+                   f'{len(runs) - len(moving)} allowed no speed (not drawn)', fontsize=9)
+    hist.legend()
+    measured = [r for r in moving if r['efficiency'] is not None]
+    key, label = ('efficiency', 'efficiency: allowed / true max') if measured else \
+        ('ratio', 'travel / limit (no true maximum: --no-true-max)')
+    points = measured or moving
+    colours = {'translation': 'tab:blue', 'rotation': 'tab:orange', 'combined': 'tab:green'}
+    for kind, colour in colours.items():
+        these = [r for r in points if r['kind'] == kind]
+        if not these:
+            continue
+        shares = [rotation_share(r) for r in these]
+        values = [r[key] for r in these]
+        scatter.scatter(shares, values, s=12, color=colour, label=f'{kind} ({len(these)})')
+        # name the worst of the kind: the least efficient, or the largest travel / limit
+        pick = min if key == 'efficiency' else max
+        worst_k = pick(range(len(these)), key=lambda k: values[k])
+        scatter.annotate(these[worst_k]['run'], (shares[worst_k], values[worst_k]), fontsize=7,
+                         xytext=(4, -10), textcoords='offset points')
+    if key == 'ratio':
+        scatter.axhline(1.0, color='tab:red', lw=1)
+    scatter.set_xlim(-0.05, 1.05)
+    scatter.set_xlabel('direction: share of rotation, |w|/stop_angle over |v|/stop_distance + '
+                       '|w|/stop_angle', fontsize=8)
+    scatter.set_ylabel(label)
+    if points:
+        scatter.legend(fontsize=8)
+    text.axis('off')
+    text.text(0.0, 1.0, 'worst runs (largest travel / limit) and the command that reruns each '
+              'alone:\n' + format_worst(worst), family='monospace', fontsize=6.5, va='top',
+              transform=text.transAxes)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+# the arguments that determine a campaign's results besides its command, n, seed and
+# --no-true-max: (attribute, option)
+IDENTITY_OPTIONS = (('estimator', '--estimator'), ('brake_delay', '--brake-delay'),
+                    ('estimator_delay', '--estimator-delay'),
+                    ('speed_margin', '--speed-margin'), ('compliance', '--compliance'),
+                    ('brake_tolerance', '--brake-tolerance'),
+                    ('payload_mass_tolerance', '--payload-mass-tolerance'),
+                    ('timestep', '--timestep'))
+
+
+def campaign_identity(args: argparse.Namespace) -> Dict[str, object]:
+    """Return the arguments of a parsed command line that determine its campaign's results."""
+    identity = {'command': args.command, 'seed': args.seed, 'true_max': not args.no_true_max}
+    if args.command == 'random':
+        identity['n'] = args.n
+    for name, _ in IDENTITY_OPTIONS:
+        identity[name] = getattr(args, name)
+    return identity
+
+
+def rerun_command(identity: Dict[str, object], name: str) -> str:
+    """
+    Return the shell command that reruns one run of a campaign alone, in one process.
+
+    :param identity: the campaign's arguments (``campaign_identity``)
+    :param name: the run's name (e.g. ``random-93`` or ``32k-1-x``)
+    """
+    defaults = parser().parse_args([identity['command']])
+    words = ['rms_brake_sim', identity['command']]
+    if 'n' in identity:
+        words += ['--n', str(identity['n'])]
+    words += ['--seed', str(identity['seed'])]
+    for attribute, option in IDENTITY_OPTIONS:
+        value = identity[attribute]
+        if value != getattr(defaults, attribute):
+            words += [option, repr(value) if isinstance(value, float) else str(value)]
+    if not identity['true_max']:
+        words.append('--no-true-max')
+    return shlex.join(words + ['--only', name, '--jobs', '1'])
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def parser() -> argparse.ArgumentParser:
@@ -385,8 +572,27 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument('--estimator', default=ESTIMATORS[0], choices=ESTIMATORS,
                        help="the governor's estimator under test")
         p.add_argument('--json', action='store_true', help='print {"runs": [...], "summary"}')
-        p.add_argument('--plot', metavar='FILE.png', help='write a chart')
-        p.add_argument('--jobs', type=int, default=2, help='processes')
+        p.add_argument('--plot', metavar='FILE.png',
+                       help='write a chart: travel / limit, efficiency by direction, the worst '
+                       'runs')
+        p.add_argument('--jobs', type=int, default=None,
+                       help='Dask LocalCluster worker processes, one thread each (default: '
+                       'the cores here); 1: every run in this process, without Dask')
+        p.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                       help='run on the workers of this Dask scheduler instead (they need '
+                       'the same rms_rate_governor installed)')
+        p.add_argument('--results', metavar='FILE.jsonl',
+                       help='append each finished run to this file; the same command again '
+                       "makes only the runs missing from it, and the summary is the file's")
+        p.add_argument('--only', action='append', metavar='RUN[,RUN...]',
+                       help='make only these runs of the campaign (names as in the output, '
+                       'e.g. random-93 or 32k-1-x)')
+        p.add_argument('--worst', type=int, default=10, metavar='N',
+                       help='list the N runs of largest travel / limit with their rerun '
+                       'commands')
+        p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                       help='a progress bar on stderr (default: when stderr is a terminal and '
+                       'not --json)')
         p.add_argument('--no-true-max', action='store_true', help='skip the bisection')
         p.add_argument('--brake-delay', type=float, default=0.0,
                        help='brakes engage this long after t = 0, in the simulator and (unless '
@@ -440,33 +646,123 @@ def campaign_cases(args: argparse.Namespace):
     return cases, overrides
 
 
+class Terminated(Exception):
+    """SIGTERM arrived: stop the campaign as after Ctrl-C (the cluster shuts down)."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
+def _selected(only: Optional[Sequence[str]], names: Sequence[str]) -> List[int]:
+    if not only:
+        return list(range(len(names)))
+    index = {name: k for k, name in enumerate(names)}
+    wanted = [w.strip() for group in only for w in group.split(',') if w.strip()]
+    unknown = [w for w in wanted if w not in index]
+    if unknown:
+        raise CampaignError(f'--only: no run {", ".join(unknown)} in this campaign (its runs: '
+                            f'{names[0]} ... {names[-1]})')
+    return sorted({index[w] for w in wanted})
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``rms_brake_sim``."""
+    """Run ``rms_brake_sim``; SIGINT and SIGTERM stop it, keeping what ``--results`` holds."""
     args = parser().parse_args(argv)
-    started = time.perf_counter()
+    handle = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if handle else None
     try:
+        return _campaign(args)
+    finally:
+        if handle:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _campaign(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    jobs = _cores() if args.jobs is None else args.jobs
+    try:
+        if jobs < 1:
+            raise ValueError(f'--jobs {jobs}: give 1 or more')
+        if args.worst < 0:
+            raise ValueError(f'--worst {args.worst}: give 0 or more')
         cases, overrides = campaign_cases(args)
-        runs = run_cases(cases, args.jobs)
-    except (ParameterError, ValueError) as err:
+        names = [c['run'] for c in cases]
+        selected = _selected(args.only, names)
+        identity = campaign_identity(args)
+        campaign = campaign_id(identity)
+        store = ResultsFile(args.results, identity, names) if args.results else None
+        runs = store.load() if store else {}
+    except (ParameterError, ValueError, CampaignError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
         return 2
-    summary = summarize(runs)
+    todo = [(k, cases[k]) for k in selected if k not in runs]
+    talk = not args.json
+    if store and talk and (len(todo) < len(selected) or store.dropped_partial):
+        print(f'rms_brake_sim: {len(selected) - len(todo)} of {len(selected)} runs already in '
+              f'{args.results}, {len(todo)} to make'
+              + (' (its cut-off last line dropped)' if store.dropped_partial else ''),
+              file=sys.stderr)
+
+    def keep(index: int, result: Dict[str, object]) -> None:
+        line = dict(result, index=index, run=names[index], campaign=campaign,
+                    campaign_args=identity)
+        if store:
+            store.append(line)
+        runs[index] = line
+
+    show = args.progress if args.progress is not None else talk and sys.stderr.isatty()
+    try:
+        engine = execute(todo, run_case, keep, jobs, args.scheduler, show,
+                         worker_check=package_version, worker_stats=cache_stats,
+                         tag=f'rms-brake-sim-{campaign}-{os.getpid()}-{time.time_ns()}')
+        if store:
+            # the summary is the file's
+            runs = store.load()
+    except (KeyboardInterrupt, Terminated) as stop:
+        kept = f'{len(runs)} runs are in {args.results}; the same command resumes' if store \
+            else 'nothing kept (--results FILE.jsonl keeps each run as it finishes)'
+        print(f'rms_brake_sim: interrupted, {kept}', file=sys.stderr)
+        return 143 if isinstance(stop, Terminated) else 130
+    except (ParameterError, ValueError, CampaignError) as err:
+        print(f'rms_brake_sim: {err}', file=sys.stderr)
+        return 2
+    chosen = [runs[k] for k in selected]
+    summary = summarize(chosen)
     summary.update(overrides)
     summary['simulator_brake_delay'] = args.brake_delay
     summary['simulator_compliance'] = args.compliance
     summary['seed'] = args.seed
+    summary['campaign'] = campaign
+    summary['campaign_args'] = identity
+    worst = worst_runs(chosen, identity, args.worst)
+    summary['worst'] = worst
+    summary['engine'] = engine
     summary['wall_seconds'] = time.perf_counter() - started
     if args.plot:
-        plot_runs(runs, args.plot, f'rms_brake_sim {args.command}, estimator {args.estimator}')
+        plot_runs(chosen, args.plot, f'rms_brake_sim {args.command}, estimator '
+                  f'{args.estimator}: {len(chosen)} runs', worst)
     if args.json:
-        print(json.dumps({'runs': runs, 'summary': summary}, indent=1))
+        shown = [{k: v for k, v in r.items() if k != 'campaign_args'} for r in chosen]
+        print(json.dumps({'runs': shown, 'summary': summary}, indent=1))
     else:
         if args.command == 'paper-matrix':
-            print(format_paper_table(runs))
+            print(format_paper_table(chosen))
         print(format_summary(summary))
-        print(f'{summary["wall_seconds"]:.1f} s wall')
+        if worst:
+            print(f'worst {len(worst)} (largest travel / limit), each rerun alone by its '
+                  f'command:\n{format_worst(worst)}')
+        where = engine['engine'] + (f', {engine["workers"]} workers' if engine['workers']
+                                    else '')
+        print(f'{engine["ran"]} runs made ({where}), {len(chosen) - engine["ran"]} read from '
+              f'{args.results}; {summary["wall_seconds"]:.1f} s wall' if store else
+              f'{engine["ran"]} runs made ({where}); {summary["wall_seconds"]:.1f} s wall')
     return 0
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # run as the importable module, not as __main__: Dask pickles run_case by reference only
+    # then, and each worker keeps one cache (a function of __main__ travels by value, with
+    # an empty cache of its own in every task)
+    from rms_rate_governor.sim import campaign
+    sys.exit(campaign.main())
