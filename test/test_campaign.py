@@ -1,0 +1,254 @@
+"""
+rms_brake_sim on Dask: serial = two workers, resumable by interruption, --only, --json quiet.
+
+One small campaign, ``random --n 8 --seed 3 --no-true-max`` (runs of 0.2 to 0.7 s), made
+once in this process as the reference; every other way of making it must give the same runs,
+bit for bit (JSON floats round-trip exactly), but for the ``seconds`` each run took.
+"""
+
+import contextlib
+import fcntl
+import io
+import json
+import os
+import pty
+import re
+import shlex
+import shutil
+import signal
+import struct
+import subprocess
+import termios
+import time
+
+from helpers import venv_executable
+import psutil
+import pytest
+
+from rms_rate_governor.sim.campaign import cache_stats, main
+
+CAMPAIGN = ['random', '--n', '8', '--seed', '3', '--no-true-max']
+N = 8
+
+
+def run_main(argv):
+    """Run rms_brake_sim in this process; return (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def lines(path):
+    with open(path) as stream:
+        return [json.loads(line) for line in stream]
+
+
+def by_index(runs):
+    """Return the runs by index without the time each took (the one field that may differ)."""
+    return {r['index']: {k: v for k, v in r.items() if k != 'seconds'} for r in runs}
+
+
+def same_summary(a, b):
+    """Return the summaries without the engine's description and the wall time."""
+    def strip(s):
+        return {k: v for k, v in s.items() if k not in ('engine', 'wall_seconds')}
+    return strip(a) == strip(b)
+
+
+@pytest.fixture(scope='module')
+def reference(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp('reference') / 'runs.jsonl')
+    code, out, _ = run_main(CAMPAIGN + ['--jobs', '1', '--results', path, '--json'])
+    assert code == 0
+    doc = json.loads(out)
+    assert doc['summary']['engine']['engine'] == 'serial' and doc['summary']['n'] == N
+    return {'path': path, 'doc': doc, 'runs': by_index(lines(path))}
+
+
+@pytest.fixture(scope='module')
+def cluster():
+    from dask.distributed import Client, LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as local, Client(local) as client:
+        yield local, client
+
+
+def test_two_dask_workers_give_the_serial_results(reference, cluster, tmp_path):
+    local, client = cluster
+    path = str(tmp_path / 'runs.jsonl')
+    code, out, _ = run_main(CAMPAIGN + ['--scheduler', local.scheduler_address, '--results',
+                                        path, '--json'])
+    assert code == 0
+    doc = json.loads(out)
+    assert by_index(lines(path)) == reference['runs']
+    assert by_index(doc['runs']) == by_index(reference['doc']['runs'])
+    assert same_summary(doc['summary'], reference['doc']['summary'])
+    engine = doc['summary']['engine']
+    assert engine['workers'] == 2 and engine['ran'] == N
+    stats = engine['worker_stats'].values()
+    # every random run has its own payload, so its own simulator: built once, where it ran
+    assert sum(s['runs'] for s in stats) == N
+    assert all(s['sim_builds'] == s['runs'] == s['sim_configurations'] for s in stats)
+
+
+def test_each_worker_builds_a_configurations_simulator_once(cluster, tmp_path):
+    # six runs with the 32K payload: one simulator configuration; results equal serial
+    local, client = cluster
+    only = ['paper-matrix', '--no-true-max', '--only',
+            '32k-1-x,32k-1-y,32k-1-z,32k-2-x,32k-2-y,32k-2-z', '--json']
+    before = client.run(cache_stats)
+    code, out, _ = run_main(only + ['--scheduler', local.scheduler_address])
+    assert code == 0
+    doc = json.loads(out)
+    after = doc['summary']['engine']['worker_stats']
+    ran = {w: after[w]['runs'] - before[w]['runs'] for w in after}
+    built = {w: after[w]['sim_builds'] - before[w]['sim_builds'] for w in after}
+    governors = {w: after[w]['governor_builds'] - before[w]['governor_builds'] for w in after}
+    assert sum(ran.values()) == 6
+    for worker in after:
+        assert built[worker] == governors[worker] == (1 if ran[worker] else 0)
+    code, out, _ = run_main(only + ['--jobs', '1'])
+    serial = json.loads(out)
+    assert by_index(doc['runs']) == by_index(serial['runs'])
+    assert same_summary(doc['summary'], serial['summary'])
+
+
+def descendants(pid):
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def interrupt(path, more, sig, group):
+    """Start the CLI on 2 local workers, send ``sig`` once ``more`` new lines are in ``path``."""
+    start = len(lines(path)) if os.path.exists(path) else 0
+    process = subprocess.Popen([venv_executable('rms_brake_sim')] + CAMPAIGN +
+                               ['--jobs', '2', '--results', path], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    seen = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        seen.update(descendants(process.pid))
+        if os.path.exists(path) and len(lines(path)) >= start + more:
+            break
+        time.sleep(0.02)
+    if group:
+        os.killpg(process.pid, sig)  # as a terminal's Ctrl-C: the workers get it too
+    else:
+        process.send_signal(sig)
+    _, err = process.communicate(timeout=60)
+    # the workers (and multiprocessing's resource tracker) exit with the campaign
+    gone, alive = psutil.wait_procs(list(seen), timeout=15)
+    assert not alive, [p.cmdline() for p in alive]
+    assert len(seen) >= 2  # the two worker processes at least
+    return process.returncode, err
+
+
+def test_an_interrupted_campaign_resumes_with_only_the_missing_runs(reference, tmp_path):
+    path = str(tmp_path / 'runs.jsonl')
+    code, err = interrupt(path, 2, signal.SIGTERM, group=False)
+    assert code == 143 and 'interrupted' in err and 'the same command resumes' in err
+    first = lines(path)
+    assert 2 <= len(first) < N, 'the campaign ended before it was interrupted'
+    code, err = interrupt(path, 1, signal.SIGINT, group=True)
+    assert code == 130 and f'{len(first)} of {N} runs already in' in err
+    second = lines(path)
+    assert second[:len(first)] == first and len(first) < len(second) < N
+    out = subprocess.run([venv_executable('rms_brake_sim')] + CAMPAIGN +
+                         ['--jobs', '2', '--results', path, '--json'], capture_output=True,
+                         text=True, timeout=300, check=True)
+    doc = json.loads(out.stdout)
+    final = lines(path)
+    assert final[:len(second)] == second
+    # only the missing runs were made: each run is in the file once
+    assert doc['summary']['engine']['ran'] == N - len(second)
+    assert sorted(r['index'] for r in final) == list(range(N))
+    assert by_index(final) == reference['runs']
+    assert same_summary(doc['summary'], reference['doc']['summary'])
+
+
+def test_a_cut_off_last_line_is_made_again(reference, tmp_path):
+    path = str(tmp_path / 'runs.jsonl')
+    with open(reference['path']) as stream:
+        text = stream.read()
+    last = text.rstrip('\n').rsplit('\n', 1)[1]
+    with open(path, 'w') as stream:
+        stream.write(text[:len(text) - len(last) // 2 - 1])  # killed in mid-write
+    plot = str(tmp_path / 'campaign.png')
+    code, out, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', path, '--plot', plot])
+    assert code == 0 and 'its cut-off last line dropped' in err
+    assert f'1 runs made (serial), {N - 1} read from' in out
+    assert by_index(lines(path)) == reference['runs']
+    import matplotlib.image
+    assert matplotlib.image.imread(plot).shape[:2] == (810, 1170)
+
+
+def test_another_campaigns_file_is_refused(reference, tmp_path):
+    path = str(tmp_path / 'runs.jsonl')
+    shutil.copy(reference['path'], path)
+    others = (['--seed', '4'], ['--n', '9'], ['--timestep', '0.0005'], ['--estimator', 'paper'])
+    for other in others:
+        # argparse takes the last of a repeated option
+        code, out, err = run_main(CAMPAIGN + other + ['--jobs', '1', '--results', path])
+        assert code == 2 and 'holds runs of another campaign' in err and out == ''
+    with open(path, 'a') as stream:
+        stream.write('{"not json\n')
+    code, _, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', path])
+    assert code == 2 and f'{path}:{N + 1}: not a JSON line' in err
+    code, _, err = run_main(CAMPAIGN + ['--jobs', '1', '--only', 'random-8'])
+    assert code == 2 and '--only: no run random-8' in err
+
+
+def test_only_reruns_one_run_alone_with_the_campaigns_numbers(reference):
+    # the command printed beside a worst run reproduces it
+    worst = reference['doc']['summary']['worst']
+    assert len(worst) == N and worst[0]['ratio'] == max(r['ratio'] for r in
+                                                        reference['runs'].values())
+    words = shlex.split(worst[0]['rerun'])
+    assert words[0] == 'rms_brake_sim' and words[-4:] == ['--only', worst[0]['run'],
+                                                          '--jobs', '1']
+    out = subprocess.run([venv_executable('rms_brake_sim')] + words[1:] + ['--json'],
+                         capture_output=True, text=True, timeout=300, check=True)
+    doc = json.loads(out.stdout)
+    assert len(doc['runs']) == 1 and doc['summary']['engine']['ran'] == 1
+    alone = by_index(doc['runs'])
+    expected = {k: v for k, v in reference['runs'][worst[0]['index']].items()
+                if k != 'campaign_args'}
+    assert alone == {worst[0]['index']: expected}
+
+
+def on_a_terminal(argv):
+    """Run the CLI with its stderr on a pseudo-terminal; return (stdout, what the terminal got)."""
+    master, slave = pty.openpty()
+    # a terminal of 24 x 100 (a new pseudo-terminal has 0 columns: tqdm would draw nothing)
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 100, 0, 0))
+    process = subprocess.Popen([venv_executable('rms_brake_sim')] + argv,
+                               stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    received = b''
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the process closed the terminal
+            break
+        if not chunk:
+            break
+        received += chunk
+    out = process.communicate(timeout=300)[0].decode()
+    os.close(master)
+    assert process.returncode == 0
+    return out, received.decode(errors='replace')
+
+
+def test_the_progress_bar_is_on_a_terminal_and_not_under_json():
+    one = CAMPAIGN + ['--only', 'random-1', '--jobs', '1']
+    out, terminal = on_a_terminal(one)
+    assert 'runs made (serial)' in out
+    # tqdm's bar: count, elapsed<left, rate
+    bar = re.compile(r'1/1 \[\d\d:\d\d<\d\d:\d\d, +[\d.]+(run/s|s/run)\]')
+    assert bar.search(terminal), terminal
+    out, terminal = on_a_terminal(one + ['--json'])
+    assert json.loads(out)['summary']['n'] == 1
+    assert terminal == ''
