@@ -12,18 +12,21 @@ How ``rms_brake_sim`` campaigns scale on Dask: runs per second, the scheduler's 
    campaign submits its runs (a window of a few per worker, ``as_completed``); (b) the
    campaign's wall time times its workers, less the time the runs took on the workers,
    per run;
-3. what 100,000 runs cost: worker-hours (the mean run time of 2 above), the wall time on W
-   workers, the case list (made before the first run) and the results file.
+3. what 100,000 runs cost: worker-hours (the mean run time of 1 above), the wall time on W
+   workers, the case list (made before the first run: time, and memory by ``tracemalloc``)
+   and the results file. ``--cases-only`` measures only the case list.
 
 Prints the figures and, with ``--out``, writes them as JSON. Never run by the tests.
 """
 
 import argparse
 import json
+import math
 import os
 import statistics
 import sys
 import time
+import tracemalloc
 
 from dask.distributed import LocalCluster
 
@@ -71,6 +74,20 @@ def load():
     return os.getloadavg()[0]
 
 
+def case_list(n=5000):
+    """Return the seconds and the bytes of memory per case of ``random``'s case list."""
+    started = time.perf_counter()
+    campaign.with_true_parameters(campaign.random_cases(n, 1, SimOptions(), True), 1)
+    seconds = (time.perf_counter() - started) / n
+    tracemalloc.start()
+    kept = campaign.with_true_parameters(campaign.random_cases(n // 2, 1, SimOptions(), True),
+                                         1)
+    size = tracemalloc.get_traced_memory()[0] / len(kept)
+    tracemalloc.stop()
+    print(f'the case list: {seconds * 1e3:.2f} ms and {size / 1e3:.1f} kB per case', flush=True)
+    return {'case_s': seconds, 'case_bytes': size}
+
+
 def derive(figures):
     """Print what 100,000 runs cost, from the measured figures; return it."""
     hundred = {}
@@ -80,6 +97,7 @@ def derive(figures):
             hundred[f'{name}_worker_hours_from_{workers}_workers'] = 1e5 * mean / 3600
     hundred['case_list_s'] = 1e5 * figures['case_s']
     hundred['results_file_mb'] = 1e5 * figures['line_bytes'] / 1e6
+    hundred['case_list_mb'] = 1e5 * figures.get('case_bytes', math.nan) / 1e6
     hundred['scheduler_s'] = 1e5 * figures['trivial_task_2_workers_ms'] / 1e3
     for workers in (1, 2):
         true, fast = (hundred[f'{name}_worker_hours_from_{workers}_workers']
@@ -88,7 +106,8 @@ def derive(figures):
               f'worker(s): {true:.0f} worker-hours with the true maximum ({true / 2:.0f} h on 2 '
               f'workers, {true / 64:.1f} h on 64), {fast:.0f} without')
     print(f'100,000 runs: the case list takes {hundred["case_list_s"]:.0f} s before the first '
-          f'run, the results file about {hundred["results_file_mb"]:.0f} MB, the scheduler '
+          f'run and {hundred["case_list_mb"]:.0f} MB, the results file about '
+          f'{hundred["results_file_mb"]:.0f} MB, the scheduler '
           f'{hundred["scheduler_s"]:.0f} s of trivial-task round trips in all')
     print(f'load average (1 min) before {figures["load_before"]:.2f}, after '
           f'{figures["load_after"]:.2f}')
@@ -102,10 +121,15 @@ def main(argv=None) -> int:
     parser.add_argument('--out', help='write the figures as JSON to this file')
     parser.add_argument('--n', type=int, default=40, help='runs without the true maximum')
     parser.add_argument('--n-true-max', type=int, default=10, help='runs with it')
+    parser.add_argument('--cases-only', action='store_true',
+                        help='measure only the time and memory of the case list')
     parser.add_argument('--derive', metavar='FILE.json',
                         help='measure nothing: print what 100,000 runs cost from the figures '
                         'of an earlier --out')
     args = parser.parse_args(argv)
+    if args.cases_only:
+        case_list()
+        return 0
     if args.derive:
         with open(args.derive) as stream:
             derive(json.load(stream))
@@ -151,16 +175,12 @@ def main(argv=None) -> int:
             figures[f'trivial_task_{workers}_workers_ms'] = per_task * 1e3
             print(f'{workers} workers: {len(trivial)} trivial tasks, {per_task * 1e3:.2f} ms '
                   'each through the scheduler', flush=True)
-    started = time.perf_counter()
-    many = campaign.with_true_parameters(
-        campaign.random_cases(5000, 1, SimOptions(), True), 1)
-    per_case = (time.perf_counter() - started) / len(many)
+    figures.update(case_list())
     identity = campaign.campaign_identity(campaign.parser().parse_args(
         ['random', '--n', '100000', '--seed', '1']))
     line = len(json.dumps(dict(reference['true_max'][0], index=99999, run='random-99999',
                                campaign='0' * 16, campaign_args=identity),
                           separators=(',', ':'))) + 1
-    figures['case_s'] = per_case
     figures['line_bytes'] = line
     figures['load_after'] = load()
     derive(figures)
