@@ -151,7 +151,7 @@ def main(argv=None) -> int:
     for workers in (1, 2):
         started = time.perf_counter()
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster:
+                          dashboard_address='127.0.0.1:0') as cluster:
             startup = time.perf_counter() - started
             address = cluster.scheduler_address
             for name, tasks in sets.items():

@@ -70,7 +70,7 @@ def reference(tmp_path_factory):
 def cluster():
     from dask.distributed import Client, LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as local, Client(local) as client:
+                      dashboard_address='127.0.0.1:0') as local, Client(local) as client:
         yield local, client
 
 

@@ -14,6 +14,11 @@ With ``--brake-tolerance`` and ``--payload-mass-tolerance`` each run draws its o
 torques and payload mass for the simulator (seeded by ``--seed`` and the run's index), while the
 estimator gets the nominal values and the tolerances.
 
+The runs are made by ``engine.execute``: in this process (``--jobs 1``), on an embedded Dask
+``LocalCluster`` (``--jobs N``, default one worker per core) or on an existing scheduler
+(``--scheduler``). ``--results FILE.jsonl`` keeps each run as it finishes and resumes a campaign
+with the same identity (``campaign_identity``); ``--only`` makes the named runs alone.
+
 Layer: sim (the MuJoCo simulator; uses the core).
 """
 
@@ -453,9 +458,10 @@ def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str,
     Top left, the distribution of travel / limit (the larger of the two) with the limit, 1.0,
     marked; the runs allowed no speed are counted, not drawn. Top right, the efficiency
     (allowed / true maximum) against the direction's ``rotation_share`` (0 translation, 1
-    rotation), coloured by kind, the least efficient of each kind named; without true maxima
-    (``--no-true-max``) travel / limit instead, the largest of each kind named. Below, the
-    worst runs with the command that reruns each one alone.
+    rotation; for the paper's matrix, whose directions are the six axes, against the axis),
+    coloured by kind, runs over the limit edged in red, the least efficient of each kind named;
+    without true maxima (``--no-true-max``) travel / limit instead, the largest of each kind
+    named. Below, the worst runs with the command that reruns each one alone.
 
     :param worst: ``worst_runs``' list
     """
@@ -485,29 +491,41 @@ def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str,
         ('ratio', 'travel / limit (no true maximum: --no-true-max)')
     points = measured or moving
     colours = {'translation': 'tab:blue', 'rotation': 'tab:orange', 'combined': 'tab:green'}
+    # the paper's matrix: the six axes side by side; otherwise the share of rotation
+    by_axis = bool(points) and all(r['axis'] in AXES for r in points)
+    rng = np.random.default_rng(0)
     for kind, colour in colours.items():
         these = [r for r in points if r['kind'] == kind]
         if not these:
             continue
-        shares = [rotation_share(r) for r in these]
+        where = [AXES.index(r['axis']) + rng.uniform(-0.15, 0.15) if by_axis
+                 else rotation_share(r) for r in these]
         values = [r[key] for r in these]
-        scatter.scatter(shares, values, s=12, color=colour, label=f'{kind} ({len(these)})')
+        over = ['tab:red' if r['ratio'] > 1.0 else colour for r in these]
+        scatter.scatter(where, values, s=14, color=colour, edgecolors=over,
+                        label=f'{kind} ({len(these)})')
         # name the worst of the kind: the least efficient, or the largest travel / limit
         pick = min if key == 'efficiency' else max
         worst_k = pick(range(len(these)), key=lambda k: values[k])
-        scatter.annotate(these[worst_k]['run'], (shares[worst_k], values[worst_k]), fontsize=7,
+        scatter.annotate(these[worst_k]['run'], (where[worst_k], values[worst_k]), fontsize=7,
                          xytext=(4, -10), textcoords='offset points')
-    if key == 'ratio':
-        scatter.axhline(1.0, color='tab:red', lw=1)
-    scatter.set_xlim(-0.05, 1.05)
-    scatter.set_xlabel('direction: share of rotation, |w|/stop_angle over |v|/stop_distance + '
-                       '|w|/stop_angle', fontsize=8)
+    scatter.axhline(1.0, color='tab:red', lw=1, ls='--' if key == 'efficiency' else '-')
+    if by_axis:
+        scatter.set_xticks(range(len(AXES)), AXES)
+        scatter.set_xlabel('direction: the axis')
+    else:
+        scatter.set_xlim(-0.05, 1.05)
+        scatter.set_xlabel('direction: share of rotation, (|w|/stop_angle) / (|v|/stop_distance'
+                           ' + |w|/stop_angle); 0 translation, 1 rotation', fontsize=8)
     scatter.set_ylabel(label)
+    scatter.set_title('red edge: over the limit' + ('; above the dashed line: allowed above '
+                                                     'the true maximum' if key == 'efficiency'
+                                                     else ''), fontsize=9)
     if points:
         scatter.legend(fontsize=8)
     text.axis('off')
     text.text(0.0, 1.0, 'worst runs (largest travel / limit) and the command that reruns each '
-              'alone:\n' + format_worst(worst), family='monospace', fontsize=6.5, va='top',
+              'alone:\n' + format_worst(worst), family='monospace', fontsize=7, va='top',
               transform=text.transAxes)
     fig.suptitle(title)
     fig.tight_layout()
@@ -754,9 +772,9 @@ def _campaign(args: argparse.Namespace) -> int:
                   f'command:\n{format_worst(worst)}')
         where = engine['engine'] + (f', {engine["workers"]} workers' if engine['workers']
                                     else '')
-        print(f'{engine["ran"]} runs made ({where}), {len(chosen) - engine["ran"]} read from '
-              f'{args.results}; {summary["wall_seconds"]:.1f} s wall' if store else
-              f'{engine["ran"]} runs made ({where}); {summary["wall_seconds"]:.1f} s wall')
+        made = f'{engine["ran"]} runs made ({where})' if engine['ran'] else 'no run to make'
+        read = f', {len(chosen) - engine["ran"]} read from {args.results}' if store else ''
+        print(f'{made}{read}; {summary["wall_seconds"]:.1f} s wall')
     return 0
 
 

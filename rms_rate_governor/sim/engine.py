@@ -148,13 +148,14 @@ def dask_client(jobs: int, scheduler: Optional[str]):
             # The worker processes start with SIGINT ignored (an ignored signal stays ignored
             # across exec, and Python and asyncio then install no handler of their own): a
             # Ctrl-C on the terminal reaches the whole process group, and the workers leave it
-            # to this process, which closes the cluster in order.
+            # to this process, which closes the cluster in order. The scheduler's HTTP routes
+            # go to a free port (with None it still takes 8787, and a second campaign warns).
             main = threading.current_thread() is threading.main_thread()
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
             try:
                 cluster = stack.enter_context(LocalCluster(
                     n_workers=jobs, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR))
+                    dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR))
             finally:
                 if main:
                     signal.signal(signal.SIGINT, previous)
@@ -188,7 +189,7 @@ def execute(tasks: Sequence[Task], function: Callable, on_result: Callable,
     info: Dict[str, object] = {'engine': 'serial', 'workers': 0, 'ran': 0}
     with _progress(len(tasks), progress) as bar:
         if not tasks:
-            pass
+            info['engine'] = 'none (nothing to run)'
         elif jobs <= 1 and not scheduler:
             for index, case in tasks:
                 on_result(index, function(case))
