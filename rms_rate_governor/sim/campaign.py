@@ -518,9 +518,9 @@ def plot_runs(runs: Sequence[Dict[str, object]], path: str, title: str,
         scatter.set_xlabel('direction: share of rotation, (|w|/stop_angle) / (|v|/stop_distance'
                            ' + |w|/stop_angle); 0 translation, 1 rotation', fontsize=8)
     scatter.set_ylabel(label)
-    scatter.set_title('red edge: over the limit' + ('; above the dashed line: allowed above '
-                                                     'the true maximum' if key == 'efficiency'
-                                                     else ''), fontsize=9)
+    beyond = '; above the dashed line: allowed above the true maximum'
+    scatter.set_title('red edge: over the limit' + (beyond if key == 'efficiency' else ''),
+                      fontsize=9)
     if points:
         scatter.legend(fontsize=8)
     text.axis('off')
