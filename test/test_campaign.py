@@ -26,6 +26,7 @@ import psutil
 import pytest
 
 from rms_rate_governor.sim.campaign import cache_stats, main
+from rms_rate_governor.sim.engine import CampaignError, execute
 
 CAMPAIGN = ['random', '--n', '8', '--seed', '3', '--no-true-max']
 N = 8
@@ -112,6 +113,14 @@ def test_each_worker_builds_a_configurations_simulator_once(cluster, tmp_path):
     serial = json.loads(out)
     assert by_index(doc['runs']) == by_index(serial['runs'])
     assert same_summary(doc['summary'], serial['summary'])
+
+
+def test_workers_that_differ_from_this_process_are_refused(cluster):
+    # the version check, with a check whose value differs on every worker: its process id
+    local, _ = cluster
+    with pytest.raises(CampaignError, match='Dask workers with another rms_rate_governor'):
+        execute([(0, {})], dict, lambda index, result: None, scheduler=local.scheduler_address,
+                worker_check=os.getpid)
 
 
 def descendants(pid):
