@@ -163,6 +163,8 @@ def test_an_interrupted_campaign_resumes_with_only_the_missing_runs(reference, t
     assert 2 <= len(first) < N, 'the campaign ended before it was interrupted'
     code, err = interrupt(path, 1, signal.SIGINT, group=True)
     assert code == 130 and f'{len(first)} of {N} runs already in' in err
+    # the workers ignore the terminal's SIGINT and leave the shutdown to the command
+    assert 'Traceback' not in err and 'KeyboardInterrupt' not in err
     second = lines(path)
     assert second[:len(first)] == first and len(first) < len(second) < N
     out = subprocess.run([venv_executable('rms_brake_sim')] + CAMPAIGN +
