@@ -158,11 +158,11 @@ def interrupt(path, more, sig, group):
 def test_an_interrupted_campaign_resumes_with_only_the_missing_runs(reference, tmp_path):
     path = str(tmp_path / 'runs.jsonl')
     code, err = interrupt(path, 2, signal.SIGTERM, group=False)
-    assert code == 143 and 'interrupted' in err and 'the same command resumes' in err
+    assert code == 143 and 'interrupted' in err and 'the same command resumes' in err, err
     first = lines(path)
     assert 2 <= len(first) < N, 'the campaign ended before it was interrupted'
     code, err = interrupt(path, 1, signal.SIGINT, group=True)
-    assert code == 130 and f'{len(first)} of {N} runs already in' in err
+    assert code == 130 and f'{len(first)} of {N} runs already in' in err, err
     # the workers ignore the terminal's SIGINT and leave the shutdown to the command
     assert 'Traceback' not in err and 'KeyboardInterrupt' not in err
     second = lines(path)

@@ -664,8 +664,14 @@ def campaign_cases(args: argparse.Namespace):
     return cases, overrides
 
 
-class Terminated(Exception):
-    """SIGTERM arrived: stop the campaign as after Ctrl-C (the cluster shuts down)."""
+class Terminated(BaseException):
+    """
+    SIGTERM arrived: stop the campaign as after Ctrl-C (the cluster shuts down).
+
+    A ``BaseException``, as ``KeyboardInterrupt`` is: the signal lands wherever the main thread
+    is, and an ``except Exception`` there (waiting for a run's result, say) must not take it for
+    a failed run.
+    """
 
 
 def _terminate(signum, frame) -> None:
