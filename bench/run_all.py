@@ -44,7 +44,7 @@ NODES = {'governor': ('governor', ()), 'governor_paper': ('governor', PAPER),
 def loaded():
     """Run the braking simulator on both cores (two processes) for as long as the block lasts."""
     sim = os.path.join(os.path.dirname(sys.executable), 'rms_brake_sim')
-    proc = subprocess.Popen([sim, 'random', '--n', '1000000', '--no-true-max', '--jobs', '2'],
+    proc = subprocess.Popen([sim, 'random', '--n', '5000', '--no-true-max', '--jobs', '2'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     try:
