@@ -87,6 +87,10 @@ class SimOptions:
     :param compliance_hold: the shortest time every brake must hold to end a compliant run
         [s]; the slowest spring period is used when it is longer (26 to 68 s for the paper's
         cases at 1e5 N m/rad, 2.6 to 6.8 s at 1e7, at their start configurations)
+    :param record_period: record the joints every this long [s] into
+        :attr:`SimResult.record`, from t = 0 to the run's end; None: no recording. It must be
+        a whole number of the run's checks (10 time steps for a rigid run without delay, one
+        step otherwise), so recording changes neither the stepping nor any result
     """
 
     timestep: float = 1e-3
@@ -102,6 +106,23 @@ class SimOptions:
     armature: float = 10.0
     compliance_damping_time: float = 0.005
     compliance_hold: float = 0.0
+    record_period: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class Recording:
+    """
+    The joints of one run sampled every ``record_period``.
+
+    :param time: [s], from 0 (the brakes' command)
+    :param position: joint positions, one row per sample, joint_names order [rad]; with
+        compliance the link side (brake side plus spring windup)
+    :param velocity: joint rates, the same way [rad/s]
+    """
+
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -121,6 +142,7 @@ class SimResult:
         not held at the end
     :param rotor_motion: compliant: the largest brake-side excursion [rad] over the hold
         window, the regularized friction's creep (0 for a rigid run)
+    :param record: the joints' time series with ``record_period``; None without
     """
 
     travel: float
@@ -132,6 +154,7 @@ class SimResult:
     stopped: bool
     held_time: Optional[float] = None
     rotor_motion: float = 0.0
+    record: Optional[Recording] = None
 
 
 def _rotation_angle(rot: np.ndarray) -> float:
@@ -330,11 +353,15 @@ class BrakeSim:
         stopped = False
         rotor_start = rotor_motion = None
         chunk = 1 if compliant or opts.brake_delay > 0.0 else 10
+        every = self._record_every(chunk)
+        samples = [self._joints()] if every else []
         steps = 0
         # a compliant run whose brakes hold at max_time finishes its window
         while steps < steps_max or (compliant and rest_since is not None):
             mujoco.mj_step(m, d, chunk)
             steps += chunk
+            if every and (steps // chunk) % every == 0:
+                samples.append(self._joints())
             if not braking and d.time >= opts.brake_delay - 1e-12:
                 m.dof_frictionloss[:] = self.friction
                 braking = True
@@ -363,12 +390,41 @@ class BrakeSim:
                 rest_since = None
         p, r = self._relative()
         m.dof_frictionloss[:] = self.friction
+        record = None
+        if every:
+            record = Recording(np.array([x[0] for x in samples]),
+                               np.array([x[1] for x in samples]),
+                               np.array([x[2] for x in samples]))
         return SimResult(travel=travel, angle=angle,
                          final_travel=float(np.linalg.norm(p - p0)),
                          final_angle=_rotation_angle(r0.T @ r), stop_time=float(d.time),
                          momentum=momentum, stopped=stopped,
                          held_time=rest_since if compliant and stopped else None,
-                         rotor_motion=rotor_motion if stopped and rotor_motion else 0.0)
+                         rotor_motion=rotor_motion if stopped and rotor_motion else 0.0,
+                         record=record)
+
+    def _record_every(self, chunk: int) -> int:
+        """Return after how many checks of :meth:`run` a sample is recorded (0: none)."""
+        period = self.options.record_period
+        if period is None:
+            return 0
+        checks = period / (chunk * self.timestep)
+        every = int(round(checks))
+        if every < 1 or abs(checks - every) > 1e-9 * checks:
+            raise ValueError(f'record_period {period} s is not a whole number of the checks '
+                             f'of a run ({chunk} steps of {self.timestep} s)')
+        return every
+
+    def _joints(self):
+        """Return the time and the joints' positions and rates now (link side)."""
+        d = self.data
+        q = d.qpos[self.arm_qpos].copy()
+        qdot = d.qvel[self.arm_dofs].copy()
+        if self.options.compliance is not None:
+            springs = self.spring_dofs
+            q += d.qpos[[self.model.jnt_qposadr[self.model.dof_jntid[k]] for k in springs]]
+            qdot += d.qvel[springs]
+        return float(d.time), q, qdot
 
     def ratio(self, q, twist, distance_limit: float, angle_limit: float,
               measure: str = 'both') -> Tuple[float, SimResult]:
