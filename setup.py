@@ -18,6 +18,12 @@ setup(
         (os.path.join('share', package_name, 'bags', 'srms_32k_session'),
          glob('test/bags/srms_32k_session/*')),
         (os.path.join('share', package_name, 'bags', 'faults'), glob('test/bags/faults/*')),
+        (os.path.join('share', package_name, 'bags', 'srms_brake_tests'),
+         glob('test/bags/srms_brake_tests/*.yaml')),
+    ] + [
+        (os.path.join('share', package_name, 'bags', 'srms_brake_tests', os.path.basename(d)),
+         glob(os.path.join(d, '*')))
+        for d in sorted(glob('test/bags/srms_brake_tests/stop_*'))
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'matplotlib'],
     zip_safe=True,
@@ -35,6 +41,8 @@ setup(
             'rms_bag_report = rms_rate_governor.bags.report:main',
             'rms_make_bags = rms_rate_governor.bags.generate:main',
             'rms_brake_sim = rms_rate_governor.sim.campaign:main',
+            'rms_brake_fit = rms_rate_governor.tools.brake_fit:main',
+            'rms_make_brake_tests = rms_rate_governor.tools.brake_tests:main',
         ],
     },
 )

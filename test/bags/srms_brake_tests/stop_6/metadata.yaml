@@ -1,0 +1,45 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 6878096997
+  files:
+  - duration:
+      nanoseconds: 6878096997
+    message_count: 170
+    path: stop_6.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1700000000002005550
+  message_count: 170
+  relative_file_paths:
+  - stop_6.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1700000000002005550
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 170
+    topic_metadata:
+      name: /joint_states
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  version: 9
