@@ -197,7 +197,9 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
                          'the stops do not load it clear of the noise, so they bound nothing')
                 note = (f'; the {nominal:g} N m of the config is below that bound'
                         if fit.lower_bound > nominal else '')
-                warnings.append(f'{name} never slipped (held in {len(fit.held_in)} stops): '
+                held = len(fit.held_in)
+                warnings.append(f'{name} never slipped (held in {held} '
+                                f'stop{"s" if held != 1 else ""}): '
                                 f'{bound}; no estimate, the {nominal:g} N m of the config '
                                 f'is kept{note}')
             elif entry['status'] == 'no_data':

@@ -56,14 +56,18 @@ def axis_table(governor: Governor, q: Sequence[float]) -> Dict[str, object]:
     return out
 
 
-def load_governor(config_path: Optional[str], estimator: Optional[str] = None) -> Governor:
+def load_governor(config_path, estimator: Optional[str] = None) -> Governor:
     """
-    Return a governor for a parameter file (default: the bundled 32K SRMS file).
+    Return a governor for parameter files (default: the bundled 32K SRMS file).
 
+    :param config_path: a file, or a list of files whose later ones override the earlier ones
+        (as ROS takes several ``--params-file``), or None
     :param estimator: the estimator to use instead of the file's
     """
-    path = config_path or data_path('config', 'srms_32k.yaml')
-    values = load_yaml_parameters(path)
+    paths = [config_path] if isinstance(config_path, str) else list(config_path or [])
+    values = {}
+    for path in paths or [data_path('config', 'srms_32k.yaml')]:
+        values.update(load_yaml_parameters(path))
     if estimator:
         values['estimator'] = estimator
     return build_governor(build_config(values))
@@ -125,8 +129,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(
         prog='rms_rate_limit',
         description='Maximum safe speeds along each command-frame axis at one configuration.')
-    parser.add_argument('--config', help='parameter YAML (rate_governor: ros__parameters:); '
-                        'default: the bundled SRMS 32K file')
+    parser.add_argument('--config', action='append',
+                        help='parameter YAML (rate_governor: ros__parameters:); default: the '
+                        'bundled SRMS 32K file. Repeat it to override one file by the next '
+                        '(e.g. the brakes of rms_brake_fit)')
     parser.add_argument('--joints', nargs='+', type=float, metavar='Q',
                         help='joint positions in joint_names order [rad, or deg with --degrees]')
     parser.add_argument('--degrees', action='store_true', help='--joints are in degrees')

@@ -1,0 +1,247 @@
+"""rms_brake_fit: brake torques from the bundled brake-test bags, and its bad-input errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+from helpers import CONFIG_32K, venv_executable
+import numpy as np
+import pytest
+from rms_rate_governor.bags.generate import twist_stamped
+from rms_rate_governor.bags.rosbag import BagWriter, deserialize, read_bag
+from rms_rate_governor.core.brake_fit import BrakeFit, find_stops, JointRecord, \
+    rates_from_positions, t_quantile
+from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.tools import brake_fit as cli
+from rms_rate_governor.tools import brake_tests
+import yaml
+
+BAGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'bags', 'srms_brake_tests')
+with open(os.path.join(BAGS, 'truth.yaml'), encoding='utf-8') as _stream:
+    TRUTH = yaml.safe_load(_stream)
+TRUE = np.array(TRUTH['brake_torques'])
+NOMINAL = np.array(build_config(load_yaml_parameters(CONFIG_32K)).brake_torques)
+SETTINGS = cli.FitSettings()
+
+
+def _torques(report):
+    return np.array([j['torque'] for j in report['joints']]), \
+        np.array([[j['low'], j['high']] for j in report['joints']])
+
+
+@pytest.fixture(scope='module')
+def bundled():
+    return cli.run_fit([BAGS], None, SETTINGS)
+
+
+@pytest.fixture(scope='module')
+def regenerated(tmp_path_factory):
+    out = tmp_path_factory.mktemp('brake_tests')
+    brake_tests.make_brake_tests(str(out), seed=1)
+    return out
+
+
+def test_the_truth_is_not_the_config():
+    # the simulated brakes are worn or new by 9 to 13 %: returning the config cannot pass
+    assert np.all(np.abs(TRUE / NOMINAL - 1.0) >= 0.05)
+
+
+def test_bundled_bags_are_what_the_generator_makes(regenerated):
+    for plan in brake_tests.STOPS:
+        shipped = list(read_bag(os.path.join(BAGS, plan.name)))
+        fresh = list(read_bag(str(regenerated / plan.name)))
+        assert len(shipped) == len(fresh) > 100
+        for a, b in zip(shipped, fresh):
+            assert (a.topic, a.msgtype, a.timestamp) == (b.topic, b.msgtype, b.timestamp)
+            ja, jb = deserialize(a), deserialize(b)
+            assert list(ja.name) == list(jb.name)
+            # MuJoCo's last bits may differ between CPUs: one encoder count at most
+            np.testing.assert_allclose(ja.position, jb.position, rtol=0,
+                                       atol=1.01 * brake_tests.ENCODER_STEP)
+            np.testing.assert_allclose(ja.velocity, jb.velocity, rtol=0, atol=1e-9)
+    with open(regenerated / 'truth.yaml', encoding='utf-8') as stream:
+        assert yaml.safe_load(stream) == TRUTH
+
+
+def test_bundled_bags_hold_the_promised_stops():
+    assert len(TRUTH['stops']) >= 6
+    for stop in TRUTH['stops']:
+        messages = list(read_bag(os.path.join(BAGS, stop['bag'])))
+        stamps = np.array([deserialize(m).header.stamp.sec + 1e-9 *
+                           deserialize(m).header.stamp.nanosec for m in messages])
+        period = np.diff(stamps)
+        # 25 Hz with stamp jitter, and some messages dropped
+        assert abs(np.median(period) - 0.04) < 2e-3
+        assert np.std(period[period < 0.06]) > 1e-3
+        assert np.any(period > 0.07)
+        assert all(len(deserialize(m).velocity) == 6 for m in messages)
+    total = sum(os.path.getsize(os.path.join(root, f))
+                for root, _, files in os.walk(BAGS) for f in files)
+    assert total < 1_000_000
+
+
+def test_fit_recovers_every_torque_within_3_percent(bundled):
+    torque, interval = _torques(bundled)
+    assert [j['status'] for j in bundled['joints']] == ['fitted'] * 6
+    np.testing.assert_array_less(np.abs(torque / TRUE - 1.0), 0.03)
+    assert np.all((interval[:, 0] <= TRUE) & (TRUE <= interval[:, 1])), (interval, TRUE)
+    # every joint slipped in a stop, as the bags were chosen
+    assert all(j['slipped_in'] for j in bundled['joints'])
+    # the tolerance written covers the interval about the torque written
+    written = np.array(bundled['brake_torques'])
+    tol = np.array(bundled['brake_torque_tolerance'])
+    assert np.all(written * (1 - tol) <= interval[:, 0] + 1e-9)
+    assert np.all(written * (1 + tol) >= interval[:, 1] - 1e-9)
+    # the model braked with the fitted torques follows the measured rates to their noise
+    for stop in bundled['stops']:
+        assert stop['rate_rms_residual_rad_s'] < 3 * brake_tests.RATE_NOISE
+
+
+def test_cli_writes_a_params_file_the_governor_takes(tmp_path):
+    out = tmp_path / 'brakes.yaml'
+    plot = tmp_path / 'fit.png'
+    done = subprocess.run([venv_executable('rms_brake_fit'), BAGS, '--config', CONFIG_32K,
+                           '--out', str(out), '--json', '--plot', str(plot)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert len(report['stops']) == 6 and report['confidence'] == 0.99
+    assert plot.stat().st_size > 10_000
+    values = load_yaml_parameters(CONFIG_32K)
+    fitted = load_yaml_parameters(str(out))
+    assert sorted(fitted) == ['brake_torque_tolerance', 'brake_torques']
+    values.update(fitted)
+    cfg = build_config(values)
+    np.testing.assert_allclose(cfg.brake_torques, report['brake_torques'])
+    np.testing.assert_array_less(np.abs(cfg.brake_torques / TRUE - 1.0), 0.03)
+    assert np.all(cfg.brake_tolerance > 0.0) and np.all(cfg.brake_tolerance < 0.02)
+
+
+def test_twice_the_noise_doubles_the_intervals(tmp_path, bundled):
+    # README: twice the quantum, rate noise and stamp error double the half-widths and the
+    # errors (over 30 noise seeds the largest error went from 0.8 to 1.7 %)
+    brake_tests.make_brake_tests(str(tmp_path), seed=1, noise_scale=2.0)
+    noisy = cli.run_fit([str(tmp_path)], None, SETTINGS)
+    torque, interval = _torques(noisy)
+    np.testing.assert_array_less(np.abs(torque / TRUE - 1.0), 0.03)
+    base = np.median([j['relative_half_width'] for j in bundled['joints']])
+    twice = np.median([j['relative_half_width'] for j in noisy['joints']])
+    assert 1.5 < twice / base < 2.6, (base, twice)
+
+
+def test_positions_only_are_differentiated(tmp_path):
+    brake_tests.make_brake_tests(str(tmp_path), seed=1, velocities=False)
+    first = next(iter(read_bag(str(tmp_path / 'stop_1'))))
+    assert len(deserialize(first).velocity) == 0
+    report = cli.run_fit([str(tmp_path)], None, SETTINGS)
+    torque, interval = _torques(report)
+    assert all(s['rates'] == 'differentiated positions' for s in report['stops'])
+    np.testing.assert_array_less(np.abs(torque / TRUE - 1.0), 0.03)
+    assert np.all((interval[:, 0] <= TRUE) & (TRUE <= interval[:, 1]))
+
+
+def test_a_joint_that_never_slips_gets_a_lower_bound_only(tmp_path, capsys):
+    # stop_1 moves shoulder_yaw (and drags wrist_yaw): the other four are held throughout
+    out = tmp_path / 'brakes.yaml'
+    assert cli.main([os.path.join(BAGS, 'stop_1'), '--out', str(out), '--json']) == 0
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    held = [j for j in report['joints'] if j['status'] == 'lower_bound']
+    assert [j['joint'] for j in held] == ['shoulder_pitch', 'elbow_pitch', 'wrist_pitch',
+                                          'wrist_roll']
+    fitted = load_yaml_parameters(str(out))
+    names = TRUTH['joint_names']
+    for j in held:
+        k = names.index(j['joint'])
+        assert f'{j["joint"]} never slipped' in captured.err
+        assert 'no estimate' in captured.err
+        # a true bound, and no invented number: the config's torque and tolerance are kept
+        assert 0.0 < j['lower_bound'] < TRUE[k]
+        assert fitted['brake_torques'][k] == NOMINAL[k]
+        assert fitted['brake_torque_tolerance'][k] == 0.0
+        assert 'torque' not in j
+    for name in ('shoulder_yaw', 'wrist_yaw'):
+        k = names.index(name)
+        assert abs(fitted['brake_torques'][k] / TRUE[k] - 1.0) < 0.03
+    assert out.read_text().count('never slipped') == 4
+
+
+def _write_joint_bag(path, names, positions, velocities=None, period=0.04):
+    from rms_rate_governor.bags.generate import joint_state, JOINT_STATE, T0_NS
+    with BagWriter(str(path)) as bag:
+        for k, q in enumerate(positions):
+            t = T0_NS + int(k * period * 1e9)
+            msg = joint_state(t, names, q)
+            if velocities is not None:
+                msg.velocity = np.asarray(velocities[k], dtype=float)
+            bag.write_message('/joint_states', JOINT_STATE, t, msg)
+
+
+@pytest.mark.parametrize('case', ['no_joint_states', 'joint_missing', 'at_rest', 'no_rest'])
+def test_malformed_input_exits_2_with_a_reason(tmp_path, capsys, case):
+    names = list(TRUTH['joint_names'])
+    bag = tmp_path / case
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    expected = {'no_joint_states': 'no sensor_msgs/JointState topic',
+                'joint_missing': "lack ['wrist_roll']",
+                'at_rest': 'no braked stop in it', 'no_rest': 'no braked stop in it'}[case]
+    if case == 'no_joint_states':
+        with BagWriter(str(bag)) as writer:
+            for k in range(10):
+                writer.write_message('/cmd', 'geometry_msgs/msg/TwistStamped', k,
+                                     twist_stamped(k, np.zeros(6)))
+    elif case == 'joint_missing':
+        _write_joint_bag(bag, names[:5], [q0[:5]] * 50)
+    elif case == 'at_rest':
+        _write_joint_bag(bag, names, [q0] * 100, [np.zeros(6)] * 100)
+    else:
+        # the arm at constant rates all along: it never comes to rest
+        rates = np.radians([0.2, 0, 0, 0, 0, 0])
+        _write_joint_bag(bag, names, [q0 + 0.04 * k * rates for k in range(100)],
+                         [rates] * 100)
+    assert cli.main([str(bag), '--out', str(tmp_path / 'out.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('rms_brake_fit: ') and expected in err, err
+    assert not (tmp_path / 'out.yaml').exists()
+
+
+def test_cli_exit_code_as_a_process(tmp_path):
+    done = subprocess.run([sys.executable, '-m', 'rms_rate_governor.tools.brake_fit',
+                           str(tmp_path / 'nothing'), '--out', str(tmp_path / 'o.yaml')],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and 'does not exist' in done.stderr
+
+
+def test_momentum_line_and_helpers_by_hand():
+    # Student's t against tabulated values (two-sided 95 % and 99 %)
+    assert abs(t_quantile(0.975, 10) - 2.228) < 2e-3
+    assert abs(t_quantile(0.995, 30) - 2.750) < 2e-3
+    # a quadratic's slope is differentiated exactly, on uneven stamps
+    t = np.cumsum(np.full(40, 0.04) + 0.003 * np.sin(np.arange(40)))
+    q = np.stack((0.3 + 0.02 * t - 0.004 * t ** 2, -0.1 * t), axis=1)
+    np.testing.assert_allclose(rates_from_positions(t, q, 0.2)[:, 0], 0.02 - 0.008 * t,
+                               atol=1e-12)
+    # one joint of the estimator's chain braked alone, exactly (frozen inertia): its
+    # momentum falls at its torque; the others held
+    from rms_rate_governor.core.braked_stop import FloatingChain
+    from rms_rate_governor.core.governor import urdf_text
+    from rms_rate_governor.core.model import ArmModel
+    cfg = build_config(load_yaml_parameters(CONFIG_32K))
+    urdf = urdf_text(cfg)
+    chain = FloatingChain(urdf, ArmModel(urdf, cfg.joint_names, cfg.base_frame,
+                                         cfg.tool_frame, cfg.command_frame))
+    bodies = chain.bodies(cfg.base, cfg.payload)
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    h, _ = chain.dynamics(bodies, q0, np.zeros(6))
+    time = np.arange(0, 3.0, 0.04)
+    rate = np.zeros((time.size, 6))
+    # wrist_roll alone at a small rate: c is negligible, so qdd = -T / H_55 to 1e-6
+    torque = 300.0
+    rate[:, 5] = np.maximum(0.002 - torque / h[5, 5] * np.maximum(time - 0.5, 0.0), 0.0)
+    position = q0 + np.cumsum(rate, axis=0) * 0.04
+    stops = find_stops(JointRecord(time, position, rate, 'hand'))
+    assert len(stops) == 1 and abs(stops[0].onset - 0.52) < 0.05
+    fit = BrakeFit(chain, bodies).fit(stops)
+    assert fit[5].status == 'fitted' and abs(fit[5].torque / torque - 1.0) < 5e-3
+    assert all(f.status == 'lower_bound' for f in fit[:5])
