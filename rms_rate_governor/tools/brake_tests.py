@@ -143,6 +143,32 @@ def true_motion(sim: BrakeSim, plan: StopPlan) -> Tuple[np.ndarray, np.ndarray, 
     return time, position, rate
 
 
+def measure(time: np.ndarray, position: np.ndarray, rate: np.ndarray, noise: Noise,
+            rng: np.random.Generator):
+    """
+    Return what the sensors report of a true motion: ``(stamp, log, position, rate)``.
+
+    Stamps and log times [s] of the kept samples, quantized positions and noisy rates.
+    """
+    stamps, logs, positions, rates = [], [], [], []
+    for k in range(time.size):
+        # every draw is made for every sample, so a drop changes no other message
+        dropped = rng.random() < noise.drop
+        err = float(np.clip(rng.normal(), -3.0, 3.0)) * noise.stamp_error
+        latency = rng.uniform(1e-3, 3e-3)
+        rate_err = rng.normal(size=rate.shape[1]) * noise.rate_noise
+        if dropped:
+            continue
+        q = position[k]
+        if noise.encoder_step > 0.0:
+            q = np.round(q / noise.encoder_step) * noise.encoder_step
+        stamps.append(time[k] + err)
+        logs.append(time[k] + err + latency)
+        positions.append(q)
+        rates.append(rate[k] + rate_err)
+    return np.array(stamps), np.array(logs), np.array(positions), np.array(rates)
+
+
 def write_bag(path: str, names: Sequence[str], time: np.ndarray, position: np.ndarray,
               rate: np.ndarray, noise: Noise, rng: np.random.Generator,
               velocities: bool = True) -> int:
@@ -153,30 +179,19 @@ def write_bag(path: str, names: Sequence[str], time: np.ndarray, position: np.nd
     """
     header_t = _T['std_msgs/msg/Header']
     stamp_t = _T['builtin_interfaces/msg/Time']
-    count = 0
+    stamps, logs, positions, rates = measure(time, position, rate, noise, rng)
     with BagWriter(path, {JOINT_TOPIC: qos(reliable=True, depth=10)}) as bag:
-        for k in range(time.size):
-            # every draw is made for every sample, so a drop changes no other message
-            dropped = rng.random() < noise.drop
-            err = float(np.clip(rng.normal(), -3.0, 3.0)) * noise.stamp_error
-            latency = rng.uniform(1e-3, 3e-3)
-            rate_err = rng.normal(size=rate.shape[1]) * noise.rate_noise
-            if dropped:
-                continue
-            q = position[k]
-            if noise.encoder_step > 0.0:
-                q = np.round(q / noise.encoder_step) * noise.encoder_step
-            stamp = T0_NS + CRUISE_NS + int(round((time[k] + err) * 1e9))
-            log = T0_NS + CRUISE_NS + int(round((time[k] + err + latency) * 1e9))
+        for t_stamp, t_log, q, qdot in zip(stamps, logs, positions, rates):
+            stamp = T0_NS + CRUISE_NS + int(round(t_stamp * 1e9))
             header = header_t(stamp=stamp_t(sec=stamp // 1_000_000_000,
                                             nanosec=stamp % 1_000_000_000), frame_id='')
             msg = _T[JOINT_STATE](header=header, name=list(names),
                                   position=np.asarray(q, dtype=np.float64),
-                                  velocity=np.asarray(rate[k] + rate_err, dtype=np.float64)
+                                  velocity=np.asarray(qdot, dtype=np.float64)
                                   if velocities else np.zeros(0), effort=np.zeros(0))
-            bag.write_message(JOINT_TOPIC, JOINT_STATE, log, msg)
-            count += 1
-    return count
+            bag.write_message(JOINT_TOPIC, JOINT_STATE,
+                              T0_NS + CRUISE_NS + int(round(t_log * 1e9)), msg)
+    return stamps.size
 
 
 def make_brake_tests(out_dir: str, seed: int = 1, noise_scale: float = 1.0,
