@@ -245,3 +245,27 @@ def test_momentum_line_and_helpers_by_hand():
     fit = BrakeFit(chain, bodies).fit(stops)
     assert fit[5].status == 'fitted' and abs(fit[5].torque / torque - 1.0) < 5e-3
     assert all(f.status == 'lower_bound' for f in fit[:5])
+
+
+def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):
+    # the loop of the README: --params-file config --params-file brakes.yaml
+    import rclpy
+    from rms_rate_governor.ros.node import RateGovernorNode
+    out = tmp_path / 'brakes.yaml'
+    out.write_text(cli.params_yaml(bundled['brake_torques'], bundled['brake_torque_tolerance'],
+                                   ['test']))
+    ctx = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--params-file', CONFIG_32K, '--params-file', str(out)],
+               context=ctx)
+    try:
+        node = RateGovernorNode(context=ctx)
+        fitted = load_yaml_parameters(str(out))
+        assert list(node.get_parameter('brake_torques').value) == fitted['brake_torques']
+        assert list(node.get_parameter('brake_torque_tolerance').value) == \
+            fitted['brake_torque_tolerance']
+        # the rest from the config
+        assert node.get_parameter('payload_mass').value == \
+            load_yaml_parameters(CONFIG_32K)['payload_mass']
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
