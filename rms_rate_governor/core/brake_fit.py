@@ -60,7 +60,7 @@ class FitSettings:
 
     rest_rate: float = 2e-4
     min_run: int = 8
-    onset_margin: float = 0.2
+    onset_margin: float = 0.4
     smoothing: float = 0.4
     confidence: float = 0.99
     bound_window: float = 1.0
@@ -186,14 +186,18 @@ def _runs(mask: np.ndarray) -> List[Tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def _onset(time: np.ndarray, rate: np.ndarray, drop: float = 0.9) -> float:
+def _onset(time: np.ndarray, rate: np.ndarray, drop: float = 0.9, window: float = 0.5
+           ) -> float:
     """
     Return the brakes' onset: the kink from constant rates to braking.
 
-    The data are the samples up to the one where the rates' norm has fallen below ``drop``
-    times its largest (after that largest): every joint's rate is fitted with a constant up to
-    a candidate onset and a line from it (continuous); the onset is the candidate with the
-    least total squared residual. A stop recorded from its onset finds it at its first sample.
+    First a global guess: over the samples up to the one where the rates' norm has fallen
+    below ``drop`` times its largest (after that largest), every joint's rate is fitted with a
+    constant up to a candidate onset and a line from it (continuous), and the candidate with
+    the least total squared residual is taken. A joint that the brakes speed up before it slows
+    bends that line, so the guess is refined within ``window`` of it: the onset is the sample
+    where a kink, fitted over ``window`` on either side, improves most on one straight line.
+    A stop recorded from its onset finds it at its first sample.
     """
     speed = np.linalg.norm(rate, axis=1)
     peak = int(np.argmax(speed))
@@ -201,14 +205,28 @@ def _onset(time: np.ndarray, rate: np.ndarray, drop: float = 0.9) -> float:
     upto = peak + (int(below[0]) if below.size else speed.size - peak)
     upto = max(upto, min(4, speed.size))
     t = time[:upto]
-    best, at = math.inf, float(time[0])
+    best, guess = math.inf, 0
     for k in range(upto - 1):
         basis = np.stack((np.ones_like(t), np.maximum(t - time[k], 0.0)), axis=1)
         coef, *_ = np.linalg.lstsq(basis, rate[:upto], rcond=None)
         rss = float(np.sum((rate[:upto] - basis @ coef) ** 2))
         if rss < best:
-            best, at = rss, float(time[k])
-    return at
+            best, guess = rss, k
+    gain, at = 0.0, guess
+    for k in range(time.size):
+        if abs(time[k] - time[guess]) > window:
+            continue
+        sel = np.abs(time - time[k]) <= window
+        if not 0 < np.count_nonzero(time[sel] < time[k]) and k > 0:
+            continue
+        ts = time[sel] - time[k]
+        line = np.stack((np.ones_like(ts), ts), axis=1)
+        kink = np.concatenate((line, np.maximum(ts, 0.0)[:, None]), axis=1)
+        rss = [float(np.sum((rate[sel] - b @ np.linalg.lstsq(b, rate[sel], rcond=None)[0]) ** 2))
+               for b in (line, kink)]
+        if rss[0] - rss[1] > gain:
+            gain, at = rss[0] - rss[1], k
+    return float(time[at])
 
 
 def find_stops(record: JointRecord, settings: FitSettings = FitSettings()) -> List[StopData]:
