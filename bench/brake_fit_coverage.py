@@ -1,12 +1,17 @@
 """
-How often rms_brake_fit's intervals hold the true torques, over many noise seeds.
+How often rms_brake_fit's intervals hold the true torques, and what its brakes do to the limits.
 
-The six bundled stops are simulated once; each seed measures them again with the generator's
-noise model (``rms_rate_governor.tools.brake_tests.measure``) and fits them as ``rms_brake_fit``
-does, for the bundled noise with rates, twice that noise with rates, and the bundled noise with
-positions only. Prints a table and one JSON object.
-Usage: ``.venv/bin/python bench/brake_fit_coverage.py [--seeds 30]`` (about 40 s per 30 seeds
-and variant here). Never run by the tests: it measures, it does not assert.
+1. The six bundled stops are simulated once; each seed measures them again with the generator's
+   noise model (``rms_rate_governor.tools.brake_tests.measure``) and fits them as
+   ``rms_brake_fit`` does, for the bundled noise with rates, twice that noise with rates, and
+   the bundled noise with positions only.
+2. The loop: the estimator's speed along each command axis at the paper's configuration 1 with
+   the config's brakes and with the brakes fitted from the bundled bags (``rms_brake_fit``'s
+   params file over the config), each braked in the simulator with the true brakes.
+
+Prints two tables and one JSON object.
+Usage: ``.venv/bin/python bench/brake_fit_coverage.py [--seeds 30]`` (about 2 minutes here).
+Never run by the tests: it measures, it does not assert.
 """
 
 import argparse
@@ -21,7 +26,11 @@ from rms_rate_governor.core.model import ArmModel
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.core.resources import data_path
 from rms_rate_governor.sim.brake_sim import BrakeSim, SimOptions
-from rms_rate_governor.tools import brake_tests
+from rms_rate_governor.sim.campaign import run_case
+from rms_rate_governor.tools import brake_fit, brake_tests
+
+AXES = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
+CONFIG_1 = (-90.0, 90.0, -71.0, 0.0, 0.0, 0.0)
 
 VARIANTS = (('bundled noise, rates', 1.0, True), ('twice the noise, rates', 2.0, True),
             ('bundled noise, positions only', 1.0, False))
@@ -74,7 +83,36 @@ def main() -> None:
         print(f'{r["variant"]:<32}{r["inside"]:>5}/{r["intervals"]:<4}'
               f'{100 * r["largest_error"]:>11.2f}{100 * r["median_error"]:>11.2f}'
               f'{100 * r["median_half_width"]:>9.2f}{100 * r["largest_half_width"]:>9.2f}')
-    print(json.dumps({'confidence': settings.confidence, 'rows': rows}))
+    loop = limits_loop(config_path, settings)
+    print(f'{"axis":<7}{"config brakes":>15}{"travel/limit":>14}{"fitted brakes":>15}'
+          f'{"travel/limit":>14}   (speeds [m/s or rad/s]; true brakes in the simulator)')
+    for r in loop:
+        print(f'{r["axis"]:<7}{r["config"]["allowed"]:>15.5f}{r["config"]["ratio"]:>14.4f}'
+              f'{r["fitted"]["allowed"]:>15.5f}{r["fitted"]["ratio"]:>14.4f}')
+    print(json.dumps({'confidence': settings.confidence, 'rows': rows, 'loop': loop}))
+
+
+def limits_loop(config_path: str, settings: FitSettings):
+    """Return, per axis, the speed and true-brake travel ratio with the config's and the fit's."""
+    bags = data_path('bags', 'srms_brake_tests')
+    report = brake_fit.run_fit([bags], config_path, settings)
+    nominal = load_yaml_parameters(config_path)
+    fitted = dict(nominal, brake_torques=report['brake_torques'],
+                  brake_torque_tolerance=report['brake_torque_tolerance'])
+    true = brake_tests.truth_values(config_path)
+    out = []
+    for k, axis in enumerate(AXES):
+        direction = np.zeros(6)
+        direction[k] = 1.0
+        row = {'axis': axis}
+        for label, values in (('config', nominal), ('fitted', fitted)):
+            run = run_case({'values': values, 'sim_values': true,
+                            'q': np.radians(CONFIG_1).tolist(), 'direction': direction.tolist(),
+                            'axis': axis, 'config': 1, 'options': {}, 'true_max': False})
+            row[label] = {'allowed': run['allowed'], 'ratio': run['ratio'],
+                          'within': run['within']}
+        out.append(row)
+    return out
 
 
 if __name__ == '__main__':

@@ -269,3 +269,25 @@ def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('axis', [0, 2])
+def test_the_fitted_brakes_keep_the_true_arm_within_its_limits(bundled, axis):
+    # the loop's point: on the simulated arm with the true (worn) brakes, the estimator's
+    # speed with the config's brakes overshoots along x and z (1.09 and 1.14 of the limit,
+    # bench/brake_fit_coverage.py); with the fitted brakes and tolerance it stops within
+    from rms_rate_governor.sim.campaign import run_case
+    nominal = load_yaml_parameters(CONFIG_32K)
+    fitted = dict(nominal, brake_torques=bundled['brake_torques'],
+                  brake_torque_tolerance=bundled['brake_torque_tolerance'])
+    true = brake_tests.truth_values(CONFIG_32K)
+    direction = np.zeros(6)
+    direction[axis] = 1.0
+    runs = {}
+    for label, values in (('config', nominal), ('fitted', fitted)):
+        runs[label] = run_case({'values': values, 'sim_values': true,
+                                'q': np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0]).tolist(),
+                                'direction': direction.tolist(), 'axis': 'xyz'[axis],
+                                'config': 1, 'options': {}, 'true_max': False})
+    assert runs['config']['ratio'] > 1.05 and not runs['config']['within']
+    assert runs['fitted']['within'] and 0.97 < runs['fitted']['ratio'] <= 1.0
