@@ -10,8 +10,8 @@ The package is five parts in layers; ``.importlinter`` states the rules and ``ma
 - :mod:`.bags`: rosbag2 files: the bundled session's generator, the replay (rclpy) and the
   report.
 - :mod:`.sim`: the MuJoCo braking simulator and its campaigns, ``rms_brake_sim``.
-- :mod:`.tools`: command-line tools over the parts: ``rms_rate_limit`` and
-  ``rms_governor_demo``.
+- :mod:`.tools`: command-line tools over the parts: ``rms_rate_limit``,
+  ``rms_governor_demo``, ``rms_brake_fit`` and ``rms_make_brake_tests``.
 
 ``ros``, ``bags`` and ``sim`` use ``core`` and not each other; ``tools`` may use any of them.
 Only ``ros`` and ``bags.replay`` import rclpy.

@@ -232,6 +232,17 @@ def test_momentum_line_and_helpers_by_hand():
     chain = FloatingChain(urdf, ArmModel(urdf, cfg.joint_names, cfg.base_frame,
                                          cfg.tool_frame, cfg.command_frame))
     bodies = chain.bodies(cfg.base, cfg.payload)
+    # the identity the momentum lines rest on: c = Hdot qdot - dK/dq, K = qdot' H qdot / 2
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q, qdot = rng.uniform(-2.0, 2.0, 6), rng.normal(0.0, 0.02, 6)
+        step = 1e-6
+        dh = [(chain.dynamics(bodies, q + step * e, qdot)[0] -
+               chain.dynamics(bodies, q - step * e, qdot)[0]) / (2 * step) for e in np.eye(6)]
+        hdot = sum(d * v for d, v in zip(dh, qdot))
+        dk = np.array([0.5 * qdot @ d @ qdot for d in dh])
+        c = chain.dynamics(bodies, q, qdot)[1]
+        np.testing.assert_allclose(hdot @ qdot - dk, c, rtol=1e-6, atol=1e-6 * np.max(abs(c)))
     q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
     h, _ = chain.dynamics(bodies, q0, np.zeros(6))
     time = np.arange(0, 3.0, 0.04)

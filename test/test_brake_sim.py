@@ -269,3 +269,30 @@ def test_a_run_not_at_rest_is_never_within():
     assert summary['within_limits_with_precision'] == pytest.approx(4 / 6)
     assert summary['not_stopped'] == 2
     assert summary['zero_allowed'] == 2 and summary['zero_allowed_stopping'] == 1
+
+
+@pytest.mark.parametrize('delay', [0.0, 0.1])
+def test_recording_changes_no_result(governor, delay):
+    # the brake-test bags record a run; the run itself must stay the one the campaigns measure
+    base = SimOptions(brake_delay=delay)
+    plain = BrakeSim(governor.config, urdf_text(governor.config), base)
+    recorded = BrakeSim(governor.config, urdf_text(governor.config),
+                        SimOptions(brake_delay=delay, record_period=0.04))
+    twist = 0.02 * X
+    a = plain.run(CONFIG_1, twist)
+    b = recorded.run(CONFIG_1, twist)
+    assert a.record is None and b.record is not None
+    for field in ('travel', 'angle', 'final_travel', 'final_angle', 'stop_time', 'momentum',
+                  'stopped'):
+        assert getattr(a, field) == getattr(b, field), field
+    rec = b.record
+    np.testing.assert_allclose(rec.time, 0.04 * np.arange(rec.time.size), atol=1e-9)
+    assert rec.time[-1] <= b.stop_time < rec.time[-1] + 0.04
+    recorded.set_configuration(CONFIG_1)
+    qvel, _ = recorded.frame_f_velocity(twist)
+    np.testing.assert_allclose(rec.velocity[0], qvel[recorded.arm_dofs], atol=1e-12)
+    np.testing.assert_allclose(rec.position[0], CONFIG_1, atol=1e-12)
+    assert np.max(np.abs(rec.velocity[-1])) < 1e-6
+    with pytest.raises(ValueError, match='whole number'):
+        BrakeSim(governor.config, urdf_text(governor.config),
+                 SimOptions(record_period=0.015)).run(CONFIG_1, twist)

@@ -275,7 +275,7 @@ def format_report(report: Dict[str, object]) -> str:
             bound = j['lower_bound']
             numbers = f'{">= %.1f" % bound if bound else "":>9}{"":>25}'
         lines.append(f'{j["joint"]:<16}{j["status"]:<14}{numbers}{j["config_torque"]:>9.1f}  '
-                     f'{len(j["slipped_in"])} stops')
+                     f'{len(j["slipped_in"])} stop(s)')
     return '\n'.join(lines)
 
 
