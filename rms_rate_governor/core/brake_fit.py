@@ -47,8 +47,8 @@ class FitSettings:
     """
     How stops are found and fitted.
 
-    :param rest_rate: a joint rate at most this is at rest [rad/s]; it must be above the rates'
-        noise (about 5 standard deviations)
+    :param rest_rate: a joint rate at most this is at rest [rad/s]; it must stay clear of the
+        rates' noise (10 standard deviations in the bundled bags, 5 with twice their noise)
     :param min_run: fewest consecutive samples of a slipping stretch that is fitted
     :param onset_margin: samples closer than this after the onset are not fitted [s]
     :param smoothing: half-width of the local quadratic that differentiates positions [s]
