@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from rms_rate_governor.core.governor import build_governor
-from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.core.params import build_config, load_yaml_parameters, without_zones
 from rms_rate_governor.core.resources import data_path
 
 
@@ -31,10 +31,16 @@ def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
     return out
 
 
-def measure(estimator, n, seed):
-    """Return the per-command times [us] of ``n`` steps with random q and commands."""
+def measure(estimator, n, seed, zones=True):
+    """
+    Return the per-command times [us] of ``n`` steps with random q and commands.
+
+    :param zones: keep the bundled file's keep-out zones (the payload bay; braked_stop only)
+    """
     values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
     values.update(estimator=estimator, mode='proportional')
+    if estimator == 'paper' or not zones:
+        values = without_zones(values)
     governor = build_governor(build_config(values))
     rng = np.random.default_rng(seed)
     qs = random_configurations(governor.arm, rng, n)
@@ -60,12 +66,14 @@ def main(argv=None):
     parser.add_argument('--n', type=int, default=10000)
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--estimators', nargs='+', default=['paper', 'braked_stop'])
+    parser.add_argument('--no-zones', action='store_true',
+                        help="clear the bundled file's keep-out zones")
     args = parser.parse_args(argv)
     result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
                           'cpus': os.cpu_count()}, 'n': args.n}
     print(f'{"estimator":<12}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
     for name in args.estimators:
-        t = measure(name, args.n, args.seed)
+        t = measure(name, args.n, args.seed, not args.no_zones)
         result[f'core_{name}_median_us'] = float(np.median(t))
         result[f'core_{name}_p99_us'] = float(np.percentile(t, 99))
         print(f'{name:<12}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}{np.mean(t):>12.1f}')

@@ -19,6 +19,23 @@ rate_governor:
     payload_mass: 113398.0925
     payload_com: [2.286, 0.0, 0.0]
     payload_inertia: [3308657.081584, 0.0, 0.0, 296297.649097, 0.0, 3308657.081584]
+    # Keep-out zones: the Orbiter's payload bay in the orbiter structural frame [m] (README,
+    # "Keep-out zones"). X: the bay from the forward bulkhead Xo 582 in (14.7828 m) to the aft
+    # bulkhead Xo 1307 in (33.1978 m), 725 in: the 60 ft midfuselage. Y, Z: the 15 ft payload
+    # envelope, a cylinder of radius 90 in (2.286 m) about Yo 0, Zo 400 in (10.16 m, the Xo-Yo
+    # reference plane), so the bay floor is below Zo 310 in (7.874 m) and the sills start at
+    # |Yo| 90 in. Estimates, not sourced: the sills' top at Zo 410 in (10.414 m), below the arm's
+    # shoulder (Zo 433.5 in), and 18 in wide (to |Yo| 108 in, the shoulder's Yo); the floor and
+    # the aft bulkhead 30 in thick, the bulkhead up to the envelope's top, Zo 490 in (12.446 m).
+    keepout_names: [port_sill, starboard_sill, floor, aft_bulkhead]
+    keepout_boxes: [14.7828, -2.7432, 7.874, 33.1978, -2.286, 10.414,
+                    14.7828, 2.286, 7.874, 33.1978, 2.7432, 10.414,
+                    14.7828, -2.286, 7.112, 33.1978, 2.286, 7.874,
+                    33.1978, -2.7432, 7.874, 33.9598, 2.7432, 12.446]
+    # The payload's extent: the box around the 15 ft x 60 ft cylinder, tool frame (its CoM
+    # 2.286 m along x, its axis along y) [m].
+    payload_box: [2.286, 0.0, 0.0, 2.286, 9.144, 2.286]
+    clearance_margin: 0.3048                   # 1 ft [m], a choice: no source gives one
     nominal_linear_speed: 0.0216408             # 0.071 ft/s [m/s]
     nominal_angular_speed: 0.00314159           # 0.18 deg/s [rad/s]
     max_linear_speed: 0.6096                   # 2.0 ft/s [m/s]

@@ -9,7 +9,7 @@ import numpy as np
 
 # the installed executable next to this Python, or on PATH
 from rms_rate_governor.core.governor import build_governor
-from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.core.params import build_config, load_yaml_parameters, without_zones
 from rms_rate_governor.tools.demo import executable as venv_executable  # noqa: F401
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -24,6 +24,8 @@ def srms_governor(path=CONFIG_32K, **overrides):
     """Return a core governor for a bundled config file, with parameter overrides."""
     values = load_yaml_parameters(path)
     values.update(overrides)
+    if values.get('estimator') == 'paper':
+        values = without_zones(values)
     return build_governor(build_config(values))
 
 

@@ -57,6 +57,7 @@ class Probe:
         self.names = list(SRMS_JOINTS)
         self.q = None
         self.positions_override = None
+        self.velocities = None
         self.stamp_offset = 0.0
         self.node.create_timer(0.04, self._publish_joints)
         self.executor = SingleThreadedExecutor(context=context)
@@ -85,6 +86,8 @@ class Probe:
             if self.stamp_offset else now.to_msg()
         msg.name = list(self.names)
         msg.position = [float(x) for x in (self.positions_override or self.q)]
+        if self.velocities is not None:
+            msg.velocity = [float(x) for x in self.velocities]
         self.js_pub.publish(msg)
 
     def spin_for(self, seconds):

@@ -76,9 +76,10 @@ def test_one_joint_stops_as_by_hand():
     # I qddot = -tau: stops after I w / tau, having turned I w^2 / (2 tau); I = 0.1 (link) + 4.9
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate = 0.3
-    distance, angle, time, events, status, _ = stop_kernel.braked_stop(
+    distance, angle, time, events, status, _, _ = stop_kernel.braked_stop(
         chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1),
-        stop_kernel.StopSettings(0.0, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf))
+        stop_kernel.StopSettings(0.0, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf),
+        stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED and events == 1
     assert time == pytest.approx(5.0 * rate / 20.0, rel=1e-9)
     assert angle == pytest.approx(5.0 * rate ** 2 / 40.0, rel=1e-9)
@@ -87,9 +88,10 @@ def test_one_joint_stops_as_by_hand():
 def test_brake_delay_coasts_then_stops():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate, delay = 0.3, 0.5
-    _, angle, time, _, status, _ = stop_kernel.braked_stop(
+    _, angle, time, _, status, _, _ = stop_kernel.braked_stop(
         chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros(1),
-        stop_kernel.StopSettings(delay, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf))
+        stop_kernel.StopSettings(delay, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf),
+        stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED
     assert time == pytest.approx(delay + 5.0 * rate / 20.0, rel=1e-9)
     assert angle == pytest.approx(rate * delay + 5.0 * rate ** 2 / 40.0, rel=1e-9)
@@ -102,9 +104,10 @@ def test_a_spring_winds_up_then_rings_within_its_energy():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     k, rate = 2000.0, 0.3
     rigid = 5.0 * rate ** 2 / 40.0
-    _, angle, time, _, status, _ = stop_kernel.braked_stop(
+    _, angle, time, _, status, _, _ = stop_kernel.braked_stop(
         chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.array([k]),
-        stop_kernel.StopSettings(0.0, 1.0, 1e-9, 1.0, 200000, math.inf, math.inf))
+        stop_kernel.StopSettings(0.0, 1.0, 1e-9, 1.0, 200000, math.inf, math.inf),
+        stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED
     assert angle == pytest.approx(rigid + 20.0 / (2 * k), rel=1e-6)
 

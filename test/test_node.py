@@ -270,3 +270,77 @@ def test_the_settled_heap_is_out_of_the_collectors_way(context):
         node.destroy_node()
     print(f'frozen {frozen} objects; a full collection then took '
           f'{(time.perf_counter() - start) * 1e3:.1f} ms')
+
+
+def test_the_motion_monitor_reports_a_motion_that_overshoots(context):
+    # joint states with velocities: the node predicts the braked stop of the motion the arm is
+    # making, publishes its use of each limit on ~/stop_margin and goes to ERROR on
+    # /diagnostics while that motion could not be stopped within them (here: a rate
+    # controller that overshoots the governed command by 60 %)
+    from std_msgs.msg import Float64MultiArray
+    from rms_rate_governor.core.governor import build_governor, ERROR, STOP_MARGIN_FIELDS
+    from rms_rate_governor.core.params import build_config
+
+    node = make_node(context, mode='proportional')
+    probe = Probe(context)
+    margins = []
+    probe.node.create_subscription(Float64MultiArray, '/rate_governor/stop_margin',
+                                   margins.append, 10)
+    probe.executor.add_node(node)
+    core = build_governor(build_config({'mode': 'proportional'}))
+    governed = core.step(CONFIG_1, [1.0, 0, 0, 0, 0, 0])
+    qdot = np.linalg.lstsq(core.arm.state(CONFIG_1).jacobian, governed.twist, rcond=None)[0]
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        # one command, then its timeout: the governed output's own level is OK
+        probe.command_and_wait([1e-3, 0, 0, 0, 0, 0])
+        for factor, over in ((0.5, False), (1.6, True)):
+            probe.velocities = list(factor * qdot)
+            expected = core.stop_margin(CONFIG_1, factor * qdot)
+            seen = len(margins)
+            assert probe.wait_for(lambda: len(margins) > seen + 1, 5.0)
+            msg = margins[-1]
+            assert msg.layout.dim[0].label == ','.join(STOP_MARGIN_FIELDS)
+            assert msg.layout.dim[0].size == len(msg.data) == len(STOP_MARGIN_FIELDS)
+            np.testing.assert_allclose(msg.data, expected.values(), rtol=1e-9)
+            travel = msg.data[STOP_MARGIN_FIELDS.index('travel_use')]
+            # the stop's travel goes with the square of the speed; at the governed speed it
+            # uses about 0.99 of stop_distance
+            assert travel == pytest.approx(factor ** 2 * 0.99, rel=0.03)
+            assert (expected.level == ERROR) == over
+            level = lambda: probe.diagnostics and probe.diagnostics[-1][1]  # noqa: E731
+            assert probe.wait_for(lambda: (level() == ERROR) == over and
+                                  'motion_travel_use' in probe.diagnostics[-1][3], 5.0)
+            values = probe.diagnostics[-1][3]
+            assert float(values['motion_travel_use']) == pytest.approx(travel, rel=1e-5)
+            if over:
+                assert 'motion monitor' in probe.diagnostics[-1][2]
+                assert 'stop_distance' in values['motion']
+        # no velocities: nothing to monitor, the ERROR goes
+        probe.velocities = None
+        assert probe.wait_for(lambda: probe.diagnostics[-1][1] != ERROR and
+                              probe.diagnostics[-1][3]['motion'] == 'no joint velocities', 5.0)
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()
+
+
+def test_keepout_zones_change_at_run_time_and_are_validated(context):
+    from rclpy.parameter import Parameter as P
+
+    node = make_node(context)
+    try:
+        plane = P('keepout_half_spaces', P.Type.DOUBLE_ARRAY, [0.0, 0.0, 7.874, 0.0, 0.0, 1.0])
+        assert node.set_parameters([plane])[0].successful
+        assert node.config.keepout_half_spaces.tolist() == [0.0, 0.0, 7.874, 0.0, 0.0, 1.0]
+        assert node.governor.config.zone_names == ('half_space0',)
+        bad = node.set_parameters([P('keepout_boxes', P.Type.DOUBLE_ARRAY, [1.0] * 5)])[0]
+        assert not bad.successful and '6 per zone' in bad.reason
+        assert node.config.keepout_boxes.size == 0
+        cleared = P('keepout_half_spaces', P.Type.DOUBLE_ARRAY, [])
+        assert node.set_parameters([cleared])[0].successful
+        assert node.config.zone_names == ()
+    finally:
+        node.destroy_node()

@@ -27,7 +27,7 @@ Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from collections import namedtuple
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 import math
 from typing import List, Optional, Sequence, Tuple
 
@@ -106,6 +106,10 @@ class Stop:
     :param distance_error: the error bound in ``distance`` [m]
     :param angle_error: the error bound in ``angle`` [rad]
     :param too_fast: True when it was given up beyond the limits (too fast, so no stop needed)
+    :param time_error: the error bound in ``time`` [s]
+    :param clearance: per keep-out zone (columns), the rows: the signed distance of the nearest
+        point at the start, a lower bound of its minimum along the stop (error bound
+        included) and its minimum over the samples [m]; no columns without zones
     """
 
     distance: float
@@ -116,6 +120,103 @@ class Stop:
     distance_error: float = 0.0
     angle_error: float = 0.0
     too_fast: bool = False
+    time_error: float = 0.0
+    clearance: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
+
+
+# a zone counts as approached when some sample is this much closer than the start [m]
+APPROACH_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Limits:
+    """
+    What one braked stop may use.
+
+    :param distance: the tool's travel [m]
+    :param angle: the tool's rotation [rad]
+    :param time: the stop's duration, brake delay included [s] (inf: no limit)
+    :param margin: the clearance every point keeps from every keep-out zone [m]
+    :param names: the zones' names
+    """
+
+    distance: float
+    angle: float
+    time: float = math.inf
+    margin: float = 0.0
+    names: Tuple[str, ...] = ()
+
+
+def limits_of(config) -> Limits:
+    """Return the :class:`Limits` of a configuration."""
+    return Limits(config.stop_distance, config.stop_angle,
+                  config.stop_time if config.stop_time > 0.0 else math.inf,
+                  config.clearance_margin, tuple(config.zone_names))
+
+
+def zones_of(config) -> stop_kernel.Zones:
+    """
+    Return the kernel's :data:`~stop_kernel.Zones` of a configuration.
+
+    The points are the tool origin and, with ``payload_box``, its eight corners (tool frame).
+    """
+    points = [np.zeros(3)]
+    if config.payload_box.size:
+        centre, half = config.payload_box[:3], config.payload_box[3:]
+        for signs in np.array(np.meshgrid(*[(-1.0, 1.0)] * 3)).T.reshape(-1, 3):
+            points.append(centre + signs * half)
+    return stop_kernel.make_zones(np.array(points), config.keepout_boxes,
+                                  config.keepout_half_spaces)
+
+
+def zone_uses(clearance: np.ndarray, margin: float) -> np.ndarray:
+    """
+    Return how much of each zone's room a stop uses: at most 1 when it keeps the margin.
+
+    The room is the start distance minus the margin, the use the approach (start minus the
+    lower bound of the closest distance) over the room. A zone the stop never comes closer
+    to than at its start (every sample at least as far) uses nothing, however near it is, so
+    moving away is never slowed. A zone already within the margin (or entered) at the start
+    that the stop comes closer to has no room: its use is infinite, so that motion gets zero.
+
+    :param clearance: a :attr:`Stop.clearance`
+    :param margin: ``clearance_margin`` [m]
+    """
+    start, closest, sampled = clearance
+    uses = np.zeros(start.shape[0])
+    for z in range(start.shape[0]):
+        if sampled[z] >= start[z] - APPROACH_TOLERANCE:
+            continue
+        room = start[z] - margin
+        uses[z] = (start[z] - closest[z]) / room if room > 0.0 else math.inf
+    return uses
+
+
+def stop_uses(stop: Stop, limits: Limits) -> Tuple[float, float, float, np.ndarray]:
+    """Return a stop's travel, angle and time over their limits, and its :func:`zone_uses`."""
+    return (stop.distance / limits.distance, stop.angle / limits.angle,
+            stop.time / limits.time, zone_uses(stop.clearance, limits.margin))
+
+
+def binding_limit(stop: Stop, limits: Limits) -> str:
+    """Return the name of the limit a stop uses most: travel, angle, stop_time or zone <name>."""
+    travel, angle, time, zones = stop_uses(stop, limits)
+    best, name = max((travel, 'travel'), (angle, 'angle'), (time, 'stop_time'))
+    if zones.size and np.max(zones) > best:
+        k = int(np.argmax(zones))
+        name = f'zone {limits.names[k] if k < len(limits.names) else k}'
+    return name
+
+
+def _approach_reason(stop: Stop, limits: Limits) -> str:
+    """Say which zone a stop approaches from within the margin ('' when none)."""
+    uses = zone_uses(stop.clearance, limits.margin)
+    for k in np.flatnonzero(~np.isfinite(uses)):
+        name = limits.names[k] if k < len(limits.names) else str(k)
+        return (f'braked_stop: the payload is {stop.clearance[0, k]:.3g} m from keep-out zone '
+                f'{name}, within clearance_margin {limits.margin:g} m, and the command '
+                'approaches it')
+    return ''
 
 
 @dataclass(frozen=True)
@@ -146,6 +247,7 @@ class SafeScale:
     :param binding: the parameter set whose stop bound the scale
     :param runs: integrated stops it took
     :param reason: why nothing is allowed, when ``scale`` is 0
+    :param limit: the limit the vouched stop uses most (:func:`binding_limit`)
     """
 
     scale: float
@@ -153,6 +255,7 @@ class SafeScale:
     binding: str
     runs: int
     reason: str = ''
+    limit: str = ''
 
 
 class FloatingChain:
@@ -276,8 +379,10 @@ def _has_tolerance(config) -> bool:
                 config.base_mass_tolerance > 0.0)
 
 
-def _ratio(stop: Stop, distance_limit: float, angle_limit: float) -> float:
-    return max(stop.distance / distance_limit, stop.angle / angle_limit)
+def _ratio(stop: Stop, limits: Limits) -> float:
+    """Return the largest of a stop's :func:`stop_uses`: at most 1 when within every limit."""
+    travel, angle, time, zones = stop_uses(stop, limits)
+    return max(travel, angle, time, float(np.max(zones)) if zones.size else 0.0)
 
 
 class BrakedStop:
@@ -291,6 +396,14 @@ class BrakedStop:
         self.chain = chain
         self._sets_for = None
         self._sets = None
+        self._zones_for = None
+        self._zones = stop_kernel.NO_ZONES
+
+    def zones(self, config) -> stop_kernel.Zones:
+        """Return :func:`zones_of`, kept while the configuration is the same object."""
+        if self._zones_for is not config:
+            self._zones, self._zones_for = zones_of(config), config
+        return self._zones
 
     def parameter_sets(self, config, qdot: np.ndarray, q: np.ndarray) -> List[ParameterSet]:
         """Return :func:`parameter_sets`, kept while the configuration and its box are fixed."""
@@ -301,30 +414,33 @@ class BrakedStop:
         return self._sets
 
     def run(self, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
-            delay: float, time_scale: float, limits: Tuple[float, float] = (math.inf, math.inf),
-            coarseness: float = 1.0) -> Stop:
+            delay: float, time_scale: float, limits: Limits = Limits(math.inf, math.inf),
+            coarseness: float = 1.0, zones: stop_kernel.Zones = stop_kernel.NO_ZONES) -> Stop:
         """
         Integrate one stop (no error bound).
 
         :param time_scale: the stop's expected length [s]
-        :param limits: travel and rotation [m, rad]; the run gives up at :data:`GIVE_UP` times
-            either, as too fast
+        :param limits: the run gives up at :data:`GIVE_UP` times the travel or the rotation
+            limit, as too fast
         :param coarseness: factor on every limit of the steps; the local error tolerance is
             :data:`TOLERANCE` times its fifth power
+        :param zones: the keep-out zones whose clearance is measured
         """
-        distance, angle, time, events, status, _ = stop_kernel.braked_stop(
+        distance, angle, time, events, status, _, clearance = stop_kernel.braked_stop(
             self.chain.chain, pset.bodies, q, qdot, pset.torques, stiffness,
             stop_kernel.StopSettings(float(delay), float(time_scale),
                                      TOLERANCE * coarseness ** 5, float(coarseness), MAX_STEPS,
-                                     GIVE_UP * limits[0], GIVE_UP * limits[1]))
+                                     GIVE_UP * limits.distance, GIVE_UP * limits.angle),
+            zones)
         too_fast = status == stop_kernel.TOO_FAR or (
-            status != stop_kernel.STOPPED and max(distance / limits[0], angle / limits[1]) > 1.0)
+            status != stop_kernel.STOPPED and max(distance / limits.distance,
+                                                  angle / limits.angle) > 1.0)
         return Stop(distance, angle, time, events, status == stop_kernel.STOPPED,
-                    too_fast=too_fast)
+                    too_fast=too_fast, clearance=clearance)
 
     def vouch(self, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
-              delay: float, dt: float, limits: Tuple[float, float],
-              fine: Optional[Stop] = None) -> Stop:
+              delay: float, dt: float, limits: Limits, fine: Optional[Stop] = None,
+              zones: stop_kernel.Zones = stop_kernel.NO_ZONES) -> Stop:
         """
         Return the stop with its error bound added.
 
@@ -334,17 +450,21 @@ class BrakedStop:
         For a method whose error is of order ``p`` in the step, the finer run's error is the
         difference divided by ``2^p - 1``: the difference bounds it for any order from one up
         (Dormand-Prince's fifth order gives a thirty-first of it; the maximum sampled between
-        steps, second order at worst, a third).
+        steps, second order at worst, a third). The stop's time and each zone's closest distance
+        get the same bound.
         """
-        fine = fine or self.run(pset, q, qdot, stiffness, delay, dt, limits)
-        coarse = self.run(pset, q, qdot, stiffness, delay, dt, limits, 2.0)
+        fine = fine or self.run(pset, q, qdot, stiffness, delay, dt, limits, zones=zones)
+        coarse = self.run(pset, q, qdot, stiffness, delay, dt, limits, 2.0, zones)
         if not (coarse.stopped and fine.stopped):
             return Stop(fine.distance, fine.angle, fine.time, fine.events, False,
-                        too_fast=coarse.too_fast or fine.too_fast)
+                        too_fast=coarse.too_fast or fine.too_fast, clearance=fine.clearance)
         err_d = abs(coarse.distance - fine.distance)
         err_a = abs(coarse.angle - fine.angle)
-        return Stop(fine.distance + err_d, fine.angle + err_a, fine.time, fine.events, True,
-                    err_d, err_a)
+        err_t = abs(coarse.time - fine.time)
+        clearance = fine.clearance.copy()
+        clearance[1] -= np.abs(coarse.clearance[1] - fine.clearance[1])
+        return Stop(fine.distance + err_d, fine.angle + err_a, fine.time + err_t, fine.events,
+                    True, err_d, err_a, time_error=err_t, clearance=clearance)
 
     def safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
         """
@@ -368,6 +488,8 @@ class BrakedStop:
     def _safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
         """Return :meth:`safe_scale` for joint rates whose largest is 1."""
         d_lim, a_lim = config.stop_distance, config.stop_angle
+        limits = limits_of(config)
+        zones = self.zones(config)
         stiffness = np.asarray(config.stiffness, dtype=float)
         delay = config.brake_delay
         sets = self.parameter_sets(config, qdot_unit, q)
@@ -398,12 +520,12 @@ class BrakedStop:
             for k, pset in enumerate(among or sets):
                 qdot = s * qdot_unit
                 if vouched:
-                    stop = self.vouch(pset, q, qdot, stiffness, delay, dt, (d_lim, a_lim),
-                                      coarse[k] if coarse else None)
+                    stop = self.vouch(pset, q, qdot, stiffness, delay, dt, limits,
+                                      coarse[k] if coarse else None, zones)
                 else:
-                    stop = self.run(pset, q, qdot, stiffness, delay, dt, (d_lim, a_lim))
+                    stop = self.run(pset, q, qdot, stiffness, delay, dt, limits, zones=zones)
                 found.append(stop)
-            ratios = [_ratio(st, d_lim, a_lim) if st.stopped else math.inf for st in found]
+            ratios = [_ratio(st, limits) if st.stopped else math.inf for st in found]
             k = int(np.argmax([r if not st.too_fast else math.inf
                                for r, st in zip(ratios, found)]))
             return ratios[k], found, k
@@ -412,7 +534,7 @@ class BrakedStop:
         refined = not _has_tolerance(config)
         while True:
             scale, dt, found, runs, t_unit, early = self._iterate(
-                sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for)
+                sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for, limits)
             if early is not None:
                 return early
             if refined:
@@ -423,7 +545,7 @@ class BrakedStop:
             # that lengthens the stop at this speed; then iterate on the speed again.
             refined = True
             corner, tried = self._worse_corner(config, sets[0], q, scale * qdot_unit, stiffness,
-                                               delay, dt, (d_lim, a_lim))
+                                               delay, dt, limits, zones)
             runs += tried
             if corner is None:
                 break
@@ -436,17 +558,20 @@ class BrakedStop:
                 ratio = GIVE_UP
             elif not math.isfinite(ratio):
                 return SafeScale(0.0, stops[k], sets[k].label, runs,
+                                 _approach_reason(stops[k], limits) if stops[k].stopped else
                                  'braked_stop found no stop along the command')
             if ratio <= 1.0:
-                return SafeScale(scale, stops[k], sets[k].label, runs)
+                return SafeScale(scale, stops[k], sets[k].label, runs,
+                                 limit=binding_limit(stops[k], limits))
             scale *= math.sqrt(_AIM / ratio)
             dt = dt_for(scale, t_unit)
             found = None
         return SafeScale(0.0, stops[k], sets[k].label, runs,
-                         f'braked_stop could not vouch for a speed (travel / limit {ratio:.4g} '
-                         'after the error bound)')
+                         f'braked_stop could not vouch for a speed (use of the limits '
+                         f'{ratio:.4g} after the error bound, {binding_limit(stops[k], limits)})')
 
-    def _iterate(self, sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for):
+    def _iterate(self, sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for,
+                 limits):
         """
         Iterate the scale until the worst set's stop is at the aim (the secant of safe_scale).
 
@@ -466,6 +591,7 @@ class BrakedStop:
             if not math.isfinite(ratio):
                 return scale, dt, found, runs, t_unit, SafeScale(
                     0.0, found[k], sets[k].label, runs,
+                    _approach_reason(found[k], limits) if found[k].stopped else
                     'braked_stop found no stop along the command')
             if ratio <= 0.0:
                 return scale, dt, found, runs, t_unit, SafeScale(
@@ -480,7 +606,7 @@ class BrakedStop:
         return scale, dt_for(scale, t_unit), None, runs, t_unit, None
 
     def _worse_corner(self, config, pset: ParameterSet, q, qdot, stiffness, delay, dt,
-                      limits) -> Tuple[Optional[ParameterSet], int]:
+                      limits, zones) -> Tuple[Optional[ParameterSet], int]:
         """
         Return a corner of the tolerance box that stops longer than ``pset`` at ``qdot``.
 
@@ -494,7 +620,8 @@ class BrakedStop:
         tau = np.asarray(config.brake_torques, dtype=float)
         tol = np.asarray(config.brake_tolerance, dtype=float)
         current = pset
-        best = _ratio(self.run(current, q, qdot, stiffness, delay, dt, limits), *limits)
+        best = _ratio(self.run(current, q, qdot, stiffness, delay, dt, limits, zones=zones),
+                      limits)
         tried = 1
         changed = False
         flips = [('brake', i) for i in range(len(tau)) if tol[i] > 0.0]
@@ -515,9 +642,9 @@ class BrakedStop:
             bodies = chain.bodies(config.base, config.payload, base_f, payload_f,
                                   current.com_shift)
             trial = ParameterSet('', torques, bodies, base_f, payload_f, current.com_shift)
-            stop = self.run(trial, q, qdot, stiffness, delay, dt, limits)
+            stop = self.run(trial, q, qdot, stiffness, delay, dt, limits, zones=zones)
             tried += 1
-            ratio = _ratio(stop, *limits) if stop.stopped else math.inf
+            ratio = _ratio(stop, limits) if stop.stopped else math.inf
             if ratio > best:
                 best, current, changed = ratio, trial, True
         if not changed:

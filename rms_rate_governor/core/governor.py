@@ -12,12 +12,13 @@ Layer: core (numpy, numba, pinocchio; no ROS).
 
 from dataclasses import dataclass, replace
 import math
-from typing import Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from . import kernels
-from .braked_stop import BrakedStop, FloatingChain
+from . import stop_kernel
+from .braked_stop import BrakedStop, FloatingChain, limits_of, parameter_sets, stop_uses
 from .model import ArmModel, ArmState
 from .paper import Estimate, estimate_of, paper_record
 from .params import GovernorConfig
@@ -77,6 +78,44 @@ class Governed:
     w_max: float = math.nan
     binding: str = ''
     estimate: Optional[Estimate] = None
+
+
+# the fields of StopMargin as ~/stop_margin publishes them, in order
+STOP_MARGIN_FIELDS = ('travel_use', 'angle_use', 'stop_time_use', 'clearance_use',
+                      'clearance_m', 'stop_time_s', 'travel_m')
+
+
+@dataclass(slots=True)
+class StopMargin:
+    """
+    How much of each limit the braked stop of the arm's present motion would use.
+
+    :param travel_use: the stop's travel over stop_distance
+    :param angle_use: its rotation over stop_angle
+    :param stop_time_use: its duration over stop_time (0 without a limit)
+    :param clearance_use: the largest use of a keep-out zone's room (0 without zones; inf
+        when the motion approaches a zone it is already within the margin of)
+    :param clearance_m: the smallest distance of a point from a zone along the stop, lower
+        bound (inf without zones) [m]
+    :param stop_time_s: the stop's duration, brake delay included [s]
+    :param travel_m: the stop's travel [m]
+    :param level: OK, or ERROR when any use exceeds 1 or no stop was found
+    :param reason: why, at ERROR
+    """
+
+    travel_use: float
+    angle_use: float
+    stop_time_use: float
+    clearance_use: float
+    clearance_m: float
+    stop_time_s: float
+    travel_m: float
+    level: int = OK
+    reason: str = 'the motion can be stopped within the limits'
+
+    def values(self) -> List[float]:
+        """Return the fields of :data:`STOP_MARGIN_FIELDS`, in order."""
+        return [float(getattr(self, name)) for name in STOP_MARGIN_FIELDS]
 
 
 def zero(level: int, reason: str) -> Governed:
@@ -226,8 +265,57 @@ class Governor:
             return replace(est, stop=found.stop, bound_by=found.binding), found.reason
         scale = found.scale * cfg.speed_margin
         return replace(est, scale_limit=scale, stop=found.stop, bound_by=found.binding,
+                       limit=found.limit,
                        v_max=scale * v_norm if v_norm > 0.0 else math.nan,
                        w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''
+
+    def stop_margin(self, q: np.ndarray, qdot: np.ndarray) -> 'StopMargin':
+        """
+        Predict the braked stop of the arm's present motion and its use of each limit.
+
+        One stop of the ``braked_stop`` model from ``(q, qdot)`` with the worst parameter set of
+        the declared box at these rates (:func:`~.braked_stop.parameter_sets`, without the
+        coordinate ascent), its error bound included; the brake delay, the springs, the zones
+        and the payload box as configured. It runs whichever estimator governs the commands.
+
+        :param q: joint positions [rad]
+        :param qdot: joint velocities [rad/s]
+        """
+        cfg = self.config
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        if self._stopper is None:
+            self._stopper = BrakedStop(FloatingChain(urdf_text(cfg), self.arm))
+        stopper = self._stopper
+        limits = limits_of(cfg)
+        zones = stopper.zones(cfg)
+        if not (kernels.all_finite(q) and kernels.all_finite(qdot)):
+            return StopMargin(*([math.nan] * 7), level=ERROR, reason='non-finite joint state')
+        if not np.any(qdot):
+            return StopMargin(0.0, 0.0, 0.0, 0.0, math.inf,
+                              0.0, 0.0, reason='at rest')
+        pset = parameter_sets(stopper.chain, cfg, qdot, q)[0]
+        _, _, t_frozen = stop_kernel.frozen_stop(stopper.chain.chain, pset.bodies, q, qdot,
+                                                 pset.torques)
+        dt = (t_frozen if math.isfinite(t_frozen) and t_frozen > 0.0 else 1.0) + \
+            cfg.brake_delay
+        stop = stopper.vouch(pset, q, qdot, np.asarray(cfg.stiffness, dtype=float),
+                             cfg.brake_delay, dt, limits, zones=zones)
+        travel, angle, time, uses = stop_uses(stop, limits)
+        clearance = float(np.max(uses)) if uses.size else 0.0
+        closest = float(np.min(stop.clearance[1])) if uses.size else math.inf
+        if not stop.stopped:
+            return StopMargin(travel, angle, time, clearance, closest, stop.time, stop.distance,
+                              level=ERROR, reason='the motion could not be stopped: no stop '
+                              'found within the limits of the integration (too fast)')
+        over = [(name, use) for name, use in (('stop_distance', travel), ('stop_angle', angle),
+                                              ('stop_time', time),
+                                              ('clearance', clearance)) if use > 1.0]
+        if over:
+            return StopMargin(travel, angle, time, clearance, closest, stop.time, stop.distance,
+                              level=ERROR, reason='the motion could not be stopped within ' +
+                              ', '.join(f'{name} (uses {use:.3g})' for name, use in over))
+        return StopMargin(travel, angle, time, clearance, closest, stop.time, stop.distance)
 
     def step(self, q: Optional[np.ndarray], command: Sequence[float],
              q_reason: str = '') -> Governed:
@@ -300,6 +388,7 @@ class JointStateMonitor:
         self.joint_names = tuple(joint_names)
         self.timeout = timeout
         self.q: Optional[np.ndarray] = None
+        self.qdot: Optional[np.ndarray] = None
         self.receipt = math.nan
         self.stamp: Optional[float] = None
         self._names: Tuple[str, ...] = ()
@@ -317,7 +406,7 @@ class JointStateMonitor:
         return self._index
 
     def update(self, names: Sequence[str], positions: Sequence[float], stamp: Optional[float],
-               now: float) -> Optional[str]:
+               now: float, velocities: Optional[Sequence[float]] = None) -> Optional[str]:
         """
         Offer one JointState; return None when accepted, else why it was dropped.
 
@@ -325,6 +414,8 @@ class JointStateMonitor:
         :param positions: joint positions of the message
         :param stamp: header stamp [s], None when unset (zero)
         :param now: receipt time on the node's clock [s]
+        :param velocities: joint velocities of the message; kept as ``qdot`` when there is one
+            per name and the governed ones are finite (else ``qdot`` is None)
         """
         if len(names) != len(positions):
             return f'JointState has {len(names)} names but {len(positions)} positions'
@@ -340,6 +431,10 @@ class JointStateMonitor:
         if stamp is not None and self.stamp is not None and stamp < self.stamp:
             return f'JointState stamp went backward by {self.stamp - stamp:.6f} s'
         self.q = q
+        self.qdot = None
+        if velocities is not None and len(velocities) == len(names):
+            qdot = np.asarray(velocities, dtype=float)[index]
+            self.qdot = qdot if kernels.all_finite(qdot) else None
         self.receipt = now
         self.stamp = stamp
         return None

@@ -55,6 +55,8 @@ class Estimate:
         brake delay and speed margin included (filled in by the governor)
     :param stop: the ``braked_stop`` integrated stop that vouches for the allowed scale (before
         the speed margin), when that estimator ran
+    :param limit: the ``braked_stop`` limit that bound the scale: travel, angle, stop_time or
+        zone <name>
     :param bound_by: the ``braked_stop`` parameter set of the declared tolerance box whose stop
         bound the speed ('nominal' with no tolerance declared)
     """
@@ -74,6 +76,7 @@ class Estimate:
     scale_limit: float = math.nan
     stop: object = None
     bound_by: str = ''
+    limit: str = ''
 
 
 def estimate_of(qdot: np.ndarray, residual: float, brake: np.ndarray, wrench: np.ndarray,

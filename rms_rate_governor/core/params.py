@@ -142,6 +142,26 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               'are applied.', lower=1e-4, upper=100.0),
     ParamSpec('stop_angle', 'double', math.radians(10.0), 'rad', 'Allowed rotation after the '
               'brakes are applied.', lower=1e-4, upper=math.pi),
+    ParamSpec('stop_time', 'double', 0.0, 's', 'Longest allowed braked stop, from the stop '
+              'decision (brake delay included) until every brake holds; 0: no limit. Must '
+              'exceed brake_delay. braked_stop only.', lower=0.0, upper=1e4),
+    ParamSpec('keepout_boxes', 'double_array', [], 'm', 'Keep-out boxes, axis-aligned, 6 '
+              'values each: min x, y, z then max x, y, z. No corner of payload_box and not the '
+              'tool origin may come within clearance_margin of any zone along the predicted '
+              'braked stop. braked_stop only.', frame='base_frame'),
+    ParamSpec('keepout_half_spaces', 'double_array', [], 'm', 'Keep-out half-spaces, 6 '
+              'values each: a point on the boundary plane, then its normal (any length > 0) '
+              'pointing out of the keep-out side into free space. braked_stop only.',
+              frame='base_frame'),
+    ParamSpec('keepout_names', 'string_array', [], '', 'Names of the zones on /diagnostics '
+              'and ~/markers: the boxes first, then the half-spaces; empty: box0, box1, ..., '
+              'half_space0, ....'),
+    ParamSpec('payload_box', 'double_array', [], 'm', "The payload's extent: centre x, y, z "
+              'then half-extents x, y, z, axes of the tool frame; empty: only the tool origin '
+              'keeps clear of the zones.', frame='tool_frame'),
+    ParamSpec('clearance_margin', 'double', 0.0, 'm', 'Smallest allowed distance of any '
+              'payload_box corner and of the tool origin from any keep-out zone along the '
+              'predicted braked stop.', lower=0.0, upper=100.0),
     ParamSpec('base_mass', 'double', 220000.0 * LBM, 'kg', 'Mass of the manipulating body.',
               lower=1e-6, upper=1e9),
     ParamSpec('base_com', 'double_array', [1090.0 * 0.0254, 0.0, 375.0 * 0.0254], 'm',
@@ -205,9 +225,10 @@ class GovernorConfig:
     One validated, immutable parameter snapshot. Arrays are in ``joint_names`` order.
 
     Fields are the parameters of :data:`PARAMETERS` (numpy arrays for double arrays), plus the
-    derived ``base`` and ``payload`` :class:`~rms_rate_governor.core.mass.MassProperties` and the
+    derived ``base`` and ``payload`` :class:`~rms_rate_governor.core.mass.MassProperties`, the
     per-joint ``stiffness`` and ``brake_tolerance`` (``joint_stiffness`` and
-    ``brake_torque_tolerance`` with one value given for every joint spread to all).
+    ``brake_torque_tolerance`` with one value given for every joint spread to all) and
+    ``zone_names``, one name per keep-out zone (boxes, then half-spaces).
     """
 
     urdf_file: str
@@ -230,6 +251,12 @@ class GovernorConfig:
     brake_torques: np.ndarray
     stop_distance: float
     stop_angle: float
+    stop_time: float
+    keepout_boxes: np.ndarray
+    keepout_half_spaces: np.ndarray
+    keepout_names: Tuple[str, ...]
+    payload_box: np.ndarray
+    clearance_margin: float
     base_mass: float
     base_com: np.ndarray
     base_inertia: np.ndarray
@@ -253,6 +280,7 @@ class GovernorConfig:
     payload: MassProperties
     stiffness: np.ndarray
     brake_tolerance: np.ndarray
+    zone_names: Tuple[str, ...]
 
     def as_dict(self) -> Dict[str, Any]:
         """Return the parameter values as plain Python (lists for arrays)."""
@@ -314,6 +342,41 @@ def _check_value(spec: ParamSpec, value: Any) -> Any:
     raise AssertionError(spec.kind)
 
 
+def _check_zones(checked: Dict[str, Any]) -> None:
+    """Validate stop_time, the keep-out zones and payload_box; add ``zone_names``."""
+    boxes, planes = checked['keepout_boxes'], checked['keepout_half_spaces']
+    for name, arr in (('keepout_boxes', boxes), ('keepout_half_spaces', planes)):
+        if arr.size % 6:
+            raise ParameterError(f'{name} has {arr.size} values: give 6 per zone')
+    for k, box in enumerate(boxes.reshape(-1, 6)):
+        if not np.all(box[:3] < box[3:]):
+            raise ParameterError(f'keepout_boxes zone {k}: min {box[:3].tolist()} must be below '
+                                 f'max {box[3:].tolist()} on every axis [m]')
+    for k, plane in enumerate(planes.reshape(-1, 6)):
+        if not np.linalg.norm(plane[3:]) > 1e-9:
+            raise ParameterError(f'keepout_half_spaces zone {k}: its normal '
+                                 f'{plane[3:].tolist()} has no direction')
+    box = checked['payload_box']
+    if box.size not in (0, 6):
+        raise ParameterError(f'payload_box has {box.size} values: give none or 6 (centre x, y, '
+                             'z, half-extents x, y, z) [m]')
+    if box.size and not np.all(box[3:] >= 0.0):
+        raise ParameterError(f'payload_box half-extents {box[3:].tolist()} must be >= 0 [m]')
+    count = boxes.size // 6 + planes.size // 6
+    names = checked['keepout_names']
+    if names and len(names) != count:
+        raise ParameterError(f'keepout_names has {len(names)} names for {count} zones')
+    checked['zone_names'] = names or tuple(
+        [f'box{k}' for k in range(boxes.size // 6)] +
+        [f'half_space{k}' for k in range(planes.size // 6)])
+    if checked['estimator'] == 'paper' and (count or checked['stop_time'] > 0.0):
+        raise ParameterError('keep-out zones and stop_time need a predicted stop: they apply '
+                             'with estimator braked_stop only')
+    if 0.0 < checked['stop_time'] <= checked['brake_delay']:
+        raise ParameterError(f'stop_time = {checked["stop_time"]} s must exceed brake_delay = '
+                             f'{checked["brake_delay"]} s (or be 0: no limit)')
+
+
 def build_config(values: Mapping[str, Any]) -> GovernorConfig:
     """
     Validate a complete or partial set of parameter values as a whole.
@@ -347,6 +410,7 @@ def build_config(values: Mapping[str, Any]) -> GovernorConfig:
         checked[derived] = spread
     if not np.any(checked['brake_torques'] > 0.0):
         raise ParameterError('brake_torques are all zero: no joint can stop the payload')
+    _check_zones(checked)
     for body in ('base', 'payload'):
         if checked[f'{body}_com'].shape != (3,):
             raise ParameterError(f'{body}_com needs 3 values [m], got '
@@ -358,6 +422,23 @@ def build_config(values: Mapping[str, Any]) -> GovernorConfig:
         except MassPropertiesError as err:
             raise ParameterError(str(err)) from err
     return GovernorConfig(**checked)
+
+
+# the keep-out zones of a parameter set (payload_box and clearance_margin alone bind nothing)
+ZONE_PARAMETERS = ('keepout_boxes', 'keepout_half_spaces', 'keepout_names')
+
+
+def without_zones(values: Mapping[str, Any]) -> Dict[str, Any]:
+    """
+    Return parameter values with no keep-out zone.
+
+    For what measures the stop limits alone (the simulator's campaigns) and for the paper's
+    estimator, which predicts no path and so rejects zones.
+    """
+    out = dict(values)
+    for name in ZONE_PARAMETERS:
+        out[name] = []
+    return out
 
 
 def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[str, Any]:

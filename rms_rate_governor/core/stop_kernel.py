@@ -703,11 +703,87 @@ def _spring_periods(h, stiffness, rigid):
 StopSettings = namedtuple('StopSettings', ('delay', 'time_scale', 'tol', 'coarseness',
                                            'max_steps', 'max_distance', 'max_angle'))
 StopResult = namedtuple('StopResult', ('distance', 'angle', 'time', 'events', 'status',
-                                       'steps'))
+                                       'steps', 'clearance'))
+# Keep-out zones for :func:`braked_stop` (base body frame) and the points whose clearance is
+# measured (tool frame): ``points`` (k, 3) [m]; ``boxes`` (b, 6) axis-aligned, min xyz then max
+# xyz [m]; ``planes`` (h, 6) a point on the plane then its unit normal, pointing out of the
+# keep-out side into free space [m, 1]. Zone j < b is box j, zone b + i is plane i.
+Zones = namedtuple('Zones', ('points', 'boxes', 'planes'))
+
+
+def make_zones(points, boxes, planes) -> Zones:
+    """Return :data:`Zones` as the kernel takes them (contiguous float arrays, unit normals)."""
+    points = np.ascontiguousarray(np.reshape(np.asarray(points, dtype=float), (-1, 3)))
+    boxes = np.ascontiguousarray(np.reshape(np.asarray(boxes, dtype=float), (-1, 6)))
+    planes = np.array(np.reshape(np.asarray(planes, dtype=float), (-1, 6)))
+    for row in planes:
+        row[3:] /= np.linalg.norm(row[3:])
+    return Zones(points, boxes, np.ascontiguousarray(planes))
+
+
+# no zones: the clearance is not measured (the tool origin is the one point, never used)
+NO_ZONES = make_zones(np.zeros((1, 3)), np.zeros((0, 6)), np.zeros((0, 6)))
 
 
 @numba.njit(cache=True)
-def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
+def _zone_distances(chain, work, qdot, zones, dist):
+    """
+    Fill each zone's signed distance from the nearest point, and return the points' top speed.
+
+    Uses the kinematics already in ``work`` (see :func:`_excursion`). A signed distance is
+    positive outside a zone and negative inside it; its gradient has unit length, so it changes
+    no faster than the point moves. The points' velocities relative to the base body are those
+    of the tool body's twist, the sum of its joints' motion subspaces times their rates.
+
+    :param qdot: joint rates at the sample [rad/s or m/s]
+    :param dist: filled: each zone's smallest signed distance over the points [m]
+    :returns: the largest speed of any point relative to the base body [m/s]
+    """
+    p, r = _tool_pose(chain, work)
+    w = np.zeros(3)
+    v = np.zeros(3)
+    body = chain.tool_body
+    while body > 0:
+        rate = qdot[chain.joint[body]]
+        for a in range(3):
+            w[a] += work.sub[body, a] * rate
+            v[a] += work.sub[body, 3 + a] * rate
+        body = chain.parent[body]
+    nbox = zones.boxes.shape[0]
+    nz = nbox + zones.planes.shape[0]
+    for z in range(nz):
+        dist[z] = math.inf
+    top = 0.0
+    x = np.empty(3)
+    for k in range(zones.points.shape[0]):
+        for a in range(3):
+            x[a] = p[a] + r[a, 0] * zones.points[k, 0] + r[a, 1] * zones.points[k, 1] + \
+                r[a, 2] * zones.points[k, 2]
+        u0 = v[0] + w[1] * x[2] - w[2] * x[1]
+        u1 = v[1] + w[2] * x[0] - w[0] * x[2]
+        u2 = v[2] + w[0] * x[1] - w[1] * x[0]
+        top = max(top, math.sqrt(u0 * u0 + u1 * u1 + u2 * u2))
+        for z in range(nbox):
+            box = zones.boxes[z]
+            outside = 0.0
+            inside = -math.inf
+            for a in range(3):
+                half = 0.5 * (box[3 + a] - box[a])
+                e = abs(x[a] - 0.5 * (box[a] + box[3 + a])) - half
+                if e > 0.0:
+                    outside += e * e
+                inside = max(inside, e)
+            d = math.sqrt(outside) if outside > 0.0 else inside
+            dist[z] = min(dist[z], d)
+        for i in range(zones.planes.shape[0]):
+            pl = zones.planes[i]
+            d = (x[0] - pl[0]) * pl[3] + (x[1] - pl[1]) * pl[4] + (x[2] - pl[2]) * pl[5]
+            dist[nbox + i] = min(dist[nbox + i], d)
+    return top
+
+
+@numba.njit(cache=True)
+def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
     """
     Integrate the coast for ``delay`` and the braked stop from ``q0, qdot0``.
 
@@ -731,11 +807,22 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
     :param max_steps: steps before giving up
     :param max_distance: a travel at which to give up: the stop is known to be too long [m]
     :param max_angle: likewise, a rotation [rad]
-    :returns: a :class:`StopResult` ``(distance, angle, time, events, status, steps)``: the
-        largest tool excursion
-        relative to the base [m, rad], the time until every brake held [s], and how it ended:
-        :data:`STOPPED`, :data:`OUT_OF_STEPS`, :data:`NO_PHASE` (no Coulomb-consistent choice or a
-        singular inertia) or :data:`TOO_FAR`
+    :param zones: a :data:`Zones`: the keep-out zones and the points whose clearance is measured
+    :returns: a :class:`StopResult` ``(distance, angle, time, events, status, steps,
+        clearance)``: the largest tool excursion relative to the base [m, rad], the time
+        until every brake held [s], how it ended (:data:`STOPPED`, :data:`OUT_OF_STEPS`,
+        :data:`NO_PHASE`: no Coulomb-consistent choice or a singular inertia, or
+        :data:`TOO_FAR`), and ``clearance`` (3, zones): per zone the points' signed distance at
+        the start, a lower bound of its minimum along the stop, and its minimum over the
+        samples [m].
+
+    The clearance is sampled where the excursion is (every step's middle and end). Between two
+    samples ``dt / 2`` apart, with distances ``d_a``, ``d_b`` and the points' speed at most ``u``
+    (the largest of the step's three samples), the distance is at least
+    ``(d_a + d_b - u dt / 2) / 2`` (its rate is at most ``u``): that lower bound is
+    ``clearance[1]``.
+    It assumes that the speed inside a step does not exceed its samples (second order in the
+    step); the iteration's coarse run then bounds the integration error as for the travel.
     """
     delay, time_scale, tol, coarseness, max_steps, max_distance, max_angle = settings
     n = tau.shape[0]
@@ -752,6 +839,15 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
         scales[2 * n + i] = tol * (tau[i] / stiffness[i] if not rigid[i] else 1.0)
     _kinematics(chain, q0, work)
     p0, r0 = _tool_pose(chain, work)
+    nz = zones.boxes.shape[0] + zones.planes.shape[0]
+    clear = np.zeros((3, nz))
+    speed0 = _zone_distances(chain, work, qdot0, zones, clear[0])
+    clear[1] = clear[0]
+    clear[2] = clear[0]
+    speed_mid = speed_end = 0.0
+    d_mid = np.zeros(nz)
+    d_end = np.zeros(nz)
+    d_prev = clear[0].copy()
     slipping = np.zeros(n, dtype=np.bool_)
     signs = np.zeros(n)
     distance = 0.0
@@ -766,14 +862,14 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
     instant = 0
     if not np.all(rigid):
         if not _dynamics(chain, bodies, q0, qdot0, work):
-            return StopResult(distance, angle, t, events, NO_PHASE, steps)
+            return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
         fast, slow = _spring_periods(work.h, stiffness, rigid)
         dt_max = min(dt_max, coarseness * fast / 20.0)
         window = slow
     if braking:
         slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness, rigid)
         if not ok:
-            return StopResult(distance, angle, t, events, NO_PHASE, steps)
+            return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
     h = dt_max / 8.0
     k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs,
                            braking)
@@ -783,11 +879,11 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
             if held_since < 0.0:
                 held_since = t
             if t - held_since >= window:
-                return StopResult(distance, angle, held_since, events, STOPPED, steps)
+                return StopResult(distance, angle, held_since, events, STOPPED, steps, clear)
         else:
             held_since = -1.0
         if not np.all(np.isfinite(k1)):
-            return StopResult(distance, angle, t, events, NO_PHASE, steps)
+            return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
         step = min(h, dt_max, coarseness * _EVENT_REACH * _time_to_event(
             k1, y, n, tau, stiffness, rigid, slipping, signs))
         if not braking:
@@ -813,12 +909,29 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
                 continue
         # the largest excursion: the step's middle (cubic Hermite) and its end
         mid = 0.5 * (y[:n] + y1[:n]) + 0.125 * step * (y[n:2 * n] - y1[n:2 * n])
-        for probe in (mid, y1[:n]):
+        for which in range(2):
+            probe = mid if which == 0 else y1[:n]
             dist, ang = _excursion(chain, work, probe, p0, r0)
             distance = max(distance, dist)
             angle = max(angle, ang)
+            if nz > 0 and which == 0:
+                # the rates' cubic Hermite too, its slopes the accelerations
+                rates = 0.5 * (y[n:2 * n] + y1[n:2 * n]) + \
+                    0.125 * step * (k1[n:2 * n] - k_end[n:2 * n])
+                speed_mid = _zone_distances(chain, work, rates, zones, d_mid)
+            elif nz > 0:
+                speed_end = _zone_distances(chain, work, y1[n:2 * n], zones, d_end)
+        if nz > 0:
+            reach = 0.5 * step * max(speed0, speed_mid, speed_end)
+            for z in range(nz):
+                low = min(d_prev[z], d_mid[z], 0.5 * (d_prev[z] + d_mid[z] - reach))
+                low = min(low, d_end[z], 0.5 * (d_mid[z] + d_end[z] - reach))
+                clear[1, z] = min(clear[1, z], low)
+                clear[2, z] = min(clear[2, z], d_mid[z], d_end[z])
+                d_prev[z] = d_end[z]
+            speed0 = speed_end
         if distance > max_distance or angle > max_angle:
-            return StopResult(distance, angle, t, events, TOO_FAR, steps)
+            return StopResult(distance, angle, t, events, TOO_FAR, steps, clear)
         y = y1
         k1, hold = k_end, hold_end
         t += step
@@ -828,7 +941,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
                 slipping, signs, ok = _start_braking(chain, bodies, work, y, n, tau, stiffness,
                                                      rigid)
                 if not ok:
-                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
                 k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid,
                                        slipping, signs, braking)
             continue
@@ -837,18 +950,18 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
             instant = instant + 1 if step <= 1e-12 * time_scale else 0
             if instant > _ZENO:
                 # events without time passing: no stop can be vouched for
-                return StopResult(distance, angle, t, events, NO_PHASE, steps)
+                return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
             if rigid[hit]:
                 breaking = -1 if slipping[hit] else hit
                 if slipping[hit]:
                     y[n + hit] = 0.0
                     slipping[hit] = False
                 if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
-                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
                 slipping, signs, ok = _phase(work.h, work.c, tau, stiffness, y[2 * n:], rigid,
                                              slipping, signs, breaking)
                 if not ok:
-                    return StopResult(distance, angle, t, events, NO_PHASE, steps)
+                    return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
             elif slipping[hit]:
                 slipping[hit] = False
             else:
@@ -857,7 +970,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings):
                 y[2 * n + hit] = signs[hit] * tau[hit] / stiffness[hit]
             k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping,
                                    signs, braking)
-    return StopResult(distance, angle, t, events, OUT_OF_STEPS, steps)
+    return StopResult(distance, angle, t, events, OUT_OF_STEPS, steps, clear)
 
 
 @numba.njit(cache=True)

@@ -14,7 +14,7 @@ import sys
 import time
 
 from .governor import build_governor
-from .params import build_config, load_yaml_parameters
+from .params import build_config, load_yaml_parameters, without_zones
 from .resources import data_path
 
 
@@ -25,6 +25,8 @@ def main() -> int:
         for mode in ('full_deflection', 'proportional', 'clip'):
             values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
             values.update(estimator=estimator, mode=mode)
+            if estimator == 'paper':
+                values = without_zones(values)
             build_governor(build_config(values)).warm()
     print(f'rms_rate_governor: kernels compiled and cached in '
           f'{time.perf_counter() - start:.1f} s')

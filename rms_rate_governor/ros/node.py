@@ -23,16 +23,18 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
     ReliabilityPolicy
 from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from ..core.governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
-    urdf_text, zero
+    STOP_MARGIN_FIELDS, StopMargin, urdf_text, zero
 from ..core.model import ModelError
 from ..core.params import build_config, ParameterError, PARAMETERS, SPECS
 
@@ -48,6 +50,12 @@ WATCHDOG_PERIOD = 0.02
 QOS_OVERRIDES = 'qos_overrides.'
 LOG_THROTTLE = 1.0
 DIAGNOSTIC_NAME = 'rate_governor: payload rate limit'
+# How often the motion monitor predicts the braked stop of the arm's present motion, from the
+# newest joint state with velocities [s]: one stop and its error-bound run, about 2 ms with the
+# SRMS, so at most 2 % of the node's time.
+MONITOR_PERIOD = 0.1
+# ~/stop_margin's one dimension: its label lists the fields of data, in order
+STOP_MARGIN_LABEL = ','.join(STOP_MARGIN_FIELDS)
 
 
 def descriptor(spec) -> ParameterDescriptor:
@@ -92,7 +100,10 @@ class RateGovernorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('rate_governor', **kwargs)
         for spec in PARAMETERS:
-            self.declare_parameter(spec.name, spec.default, descriptor(spec))
+            # an empty list has no type of its own: such a parameter is declared by its type
+            # and is unset until given (an unset one reads as its empty default)
+            default = spec.default if spec.default != [] else Parameter.Type(_TYPES[spec.kind])
+            self.declare_parameter(spec.name, default, descriptor(spec))
         self.config = build_config(self._current_values())
         self.governor = build_governor(self.config)
         self.governor.warm()
@@ -118,6 +129,9 @@ class RateGovernorNode(Node):
         except (InvalidQosOverridesError, ValueError, KeyError, TypeError) as err:
             raise ParameterError(f'invalid qos_overrides of a command topic: {err}') from err
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.margin_pub = self.create_publisher(Float64MultiArray, '~/stop_margin', 10)
+        self.motion: StopMargin = None
+        self.motion_stamp = None
         self.description_pub = None
         if self.config.publish_robot_description:
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -138,6 +152,7 @@ class RateGovernorNode(Node):
         self.step_ms_max = -math.inf
         self.last_published_level = None
         self.watchdog = self.create_timer(WATCHDOG_PERIOD, self._watchdog)
+        self.motion_timer = self.create_timer(MONITOR_PERIOD, self._monitor_motion)
         self.diag_timer = self.create_timer(self.config.diagnostic_period,
                                             self._publish_diagnostics)
         self.get_logger().info(
@@ -149,7 +164,14 @@ class RateGovernorNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _current_values(self):
-        return {spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS}
+        values = {}
+        for spec in PARAMETERS:
+            try:
+                value = self.get_parameter(spec.name).value
+            except ParameterUninitializedException:
+                value = None
+            values[spec.name] = spec.default if value is None else value
+        return values
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         values = self._current_values()
@@ -160,7 +182,8 @@ class RateGovernorNode(Node):
             if param.name not in SPECS:
                 return SetParametersResult(successful=False,
                                            reason=f'unknown parameter {param.name!r}')
-            values[param.name] = param.value
+            values[param.name] = SPECS[param.name].default if param.value is None else \
+                param.value
         try:
             build_config(values)
         except ParameterError as err:
@@ -207,7 +230,7 @@ class RateGovernorNode(Node):
     def _on_joint_state(self, msg: JointState) -> None:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         why = self.monitor.update(msg.name, msg.position, stamp if stamp > 0.0 else None,
-                                  self._now())
+                                  self._now(), msg.velocity if len(msg.velocity) else None)
         if why:
             self._log_throttled('warning', f'dropped joint state: {why}')
 
@@ -284,6 +307,41 @@ class RateGovernorNode(Node):
         self._publish(result, stamp if stamp is not None and (stamp.sec or stamp.nanosec)
                       else None)
 
+    def _monitor_motion(self) -> None:
+        """
+        Predict the braked stop of the arm's present motion and publish ``~/stop_margin``.
+
+        From the newest fresh joint state that carries velocities for every governed joint, once
+        per joint state at most. /diagnostics goes to ERROR while that motion could not be
+        stopped within the limits (and back once it can, or when the velocities stop coming).
+        """
+        q, _ = self.monitor.latest(self._now())
+        qdot = self.monitor.qdot
+        if q is None or qdot is None:
+            if self.motion is not None:
+                self.motion = None
+                self._publish_diagnostics()
+            return
+        if self.motion_stamp == self.monitor.receipt:
+            return
+        self.motion_stamp = self.monitor.receipt
+        before = self.motion.level if self.motion is not None else OK
+        try:
+            self.motion = self.governor.stop_margin(q, qdot)
+        except Exception as err:  # the monitor must not take the node down: it reports
+            self.motion = StopMargin(*([math.nan] * 7), level=ERROR,
+                                     reason=f'internal error: {type(err).__name__}: {err}')
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=STOP_MARGIN_LABEL,
+                                              size=len(STOP_MARGIN_FIELDS),
+                                              stride=len(STOP_MARGIN_FIELDS))]
+        msg.data = self.motion.values()
+        self.margin_pub.publish(msg)
+        if self.motion.level == ERROR:
+            self._log_throttled('error', f'motion monitor: {self.motion.reason}', key='motion')
+        if self.motion.level != before:
+            self._publish_diagnostics()
+
     def _watchdog(self) -> None:
         if self.timed_out or self.last_command_time is None:
             return
@@ -317,11 +375,17 @@ class RateGovernorNode(Node):
     def _publish_diagnostics(self) -> None:
         result = self.last
         cfg = self.config
+        motion = self.motion
+        level = result.level
+        message = f'{LEVEL_NAMES[result.level]}: {result.reason}'
+        if motion is not None and motion.level == ERROR:
+            level = ERROR
+            message = f'ERROR: motion monitor: {motion.reason}; output {message}'
         status = DiagnosticStatus()
-        status.level = bytes([result.level])
+        status.level = bytes([level])
         status.name = DIAGNOSTIC_NAME
         status.hardware_id = f'{cfg.base_frame}->{cfg.tool_frame}'
-        status.message = f'{LEVEL_NAMES[result.level]}: {result.reason}'
+        status.message = message
         est = result.estimate
         values = {
             'mode': cfg.mode,
@@ -344,13 +408,18 @@ class RateGovernorNode(Node):
             'commands_superseded': str(self.superseded),
             'step_ms_last': _float(self.step_ms_last),
             'step_ms_max': _float(self.step_ms_max),
+            'limit': est.limit if est and est.limit else '',
+            'motion': 'no joint velocities' if motion is None else motion.reason,
         }
+        if motion is not None:
+            values.update({f'motion_{name}': _float(value)
+                           for name, value in zip(STOP_MARGIN_FIELDS, motion.values())})
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self.diag_pub.publish(array)
-        self.last_published_level = result.level
+        self.last_published_level = level
         self.step_ms_max = -math.inf
 
 

@@ -32,7 +32,7 @@ from ..core.governor import build_governor, urdf_text
 from ..core.kernels import damped_pinv
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
 from ..core.params import build_config, cylinder_payload, ESTIMATORS, FT, load_yaml_parameters, \
-    ParameterError
+    ParameterError, without_zones
 from ..core.resources import data_path
 
 AXES = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
@@ -43,7 +43,9 @@ _CACHE: Dict[str, object] = {}
 
 
 def _payload_config(name: str) -> Dict[str, object]:
-    return load_yaml_parameters(data_path('config', f'srms_{name}.yaml'))
+    # the campaigns measure the travel and rotation against their limits: the bundled files'
+    # keep-out zones (the payload bay) are cleared, so that no run is bound or zeroed by them
+    return without_zones(load_yaml_parameters(data_path('config', f'srms_{name}.yaml')))
 
 
 def _cached(key: str, make):

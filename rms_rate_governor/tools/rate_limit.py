@@ -19,7 +19,8 @@ from ..core.governor import build_governor, Governor
 from ..core.kernels import damped_pinv
 from ..core.model import ModelError
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAYLOADS
-from ..core.params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError
+from ..core.params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError, \
+    without_zones
 from ..core.resources import data_path
 
 AXES = ('x', 'y', 'z')
@@ -66,6 +67,9 @@ def load_governor(config_path: Optional[str], estimator: Optional[str] = None) -
     values = load_yaml_parameters(path)
     if estimator:
         values['estimator'] = estimator
+    if values.get('estimator') == 'paper':
+        # the paper's estimator predicts no path: the file's keep-out zones cannot apply
+        values = without_zones(values)
     return build_governor(build_config(values))
 
 
