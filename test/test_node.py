@@ -344,3 +344,73 @@ def test_keepout_zones_change_at_run_time_and_are_validated(context):
         assert node.config.zone_names == ()
     finally:
         node.destroy_node()
+
+
+def test_markers_show_the_zones_the_payload_box_and_the_twists(context):
+    # ~/markers decoded: the bundled bay's zones and the payload box in the URDF's base frame,
+    # at the arm's configuration, the governed and the maximum safe twist at the tool
+    from visualization_msgs.msg import Marker, MarkerArray
+    from helpers import CONFIG_32K
+    from rms_rate_governor.core.braked_stop import FloatingChain
+    from rms_rate_governor.core.governor import urdf_text
+    from rms_rate_governor.core.params import load_yaml_parameters
+
+    values = load_yaml_parameters(CONFIG_32K)
+    values['mode'] = 'proportional'
+    node = make_node(context, **values)
+    probe = Probe(context)
+    arrays = []
+    probe.node.create_subscription(MarkerArray, '/rate_governor/markers', arrays.append, 10)
+    probe.executor.add_node(node)
+    try:
+        probe.q = list(CONFIG_1)
+        assert probe.wait_for(lambda: node.monitor.q is not None, 5.0)
+        out = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
+        seen = len(arrays)
+        for _ in range(40):     # commanding (within command_timeout) until markers come
+            probe.command([0.5, 0, 0, 0, 0, 0])
+            probe.spin_for(0.05)
+            if len(arrays) > seen:
+                break
+        markers = arrays[-1].markers
+        assert markers[0].action == Marker.DELETEALL
+        shapes = {(m.ns, m.text): m for m in markers[1:]}
+        assert all(m.header.frame_id == 'orbiter' for m in markers[1:])
+        cfg = node.config
+        for k, name in enumerate(cfg.zone_names):
+            box = cfg.keepout_boxes[6 * k:6 * k + 6]
+            m = shapes[('keepout', name)]
+            assert m.type == Marker.CUBE
+            np.testing.assert_allclose([m.pose.position.x, m.pose.position.y,
+                                        m.pose.position.z], 0.5 * (box[:3] + box[3:]),
+                                       atol=1e-12)
+            np.testing.assert_allclose([m.scale.x, m.scale.y, m.scale.z], box[3:] - box[:3],
+                                       atol=1e-12)
+        # the payload box: its corners where the kinematics put them
+        m = shapes[('payload', 'payload')]
+        p, r = FloatingChain(urdf_text(cfg), node.governor.arm).tool_pose(CONFIG_1)
+        np.testing.assert_allclose([m.pose.position.x, m.pose.position.y, m.pose.position.z],
+                                   p + r @ cfg.payload_box[:3], atol=1e-9)
+        quat = np.array([m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
+                         m.pose.orientation.w])
+        x, y, z, w = quat
+        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        np.testing.assert_allclose(rot, r, atol=1e-9)
+        np.testing.assert_allclose([m.scale.x, m.scale.y, m.scale.z], 2 * cfg.payload_box[3:])
+        # the arrows start at the tool and point along the twists (base frame)
+        state = node.governor.arm.state(CONFIG_1)
+        for ns, twist in (('commanded', out), ('max_safe', probe.limits[-1][1])):
+            arrow = shapes[(ns, 'linear')]
+            assert arrow.type == Marker.ARROW
+            start, end = [np.array([pt.x, pt.y, pt.z]) for pt in arrow.points]
+            np.testing.assert_allclose(start, p, atol=1e-9)
+            np.testing.assert_allclose(end - start, 10.0 * state.rot_base_command @
+                                       np.array(twist[:3]), atol=1e-9)
+        envelope = shapes[('stop_envelope', 'tool')]
+        assert envelope.type == Marker.SPHERE and envelope.scale.x > 0.0
+    finally:
+        probe.executor.remove_node(node)
+        probe.destroy()
+        node.destroy_node()

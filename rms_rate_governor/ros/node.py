@@ -18,7 +18,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import Point, Twist, TwistStamped
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
@@ -31,12 +31,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, 
     ReliabilityPolicy
 from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
     STOP_MARGIN_FIELDS, StopMargin, urdf_text, zero
 from ..core.model import ModelError
 from ..core.params import build_config, ParameterError, PARAMETERS, SPECS
+from ..core.scene import scene
 
 _TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -54,6 +56,9 @@ DIAGNOSTIC_NAME = 'rate_governor: payload rate limit'
 # newest joint state with velocities [s]: one stop and its error-bound run, about 2 ms with the
 # SRMS, so at most 2 % of the node's time.
 MONITOR_PERIOD = 0.1
+# How often ~/markers is published [s]
+MARKER_PERIOD = 0.5
+_MARKER_TYPES = {'box': Marker.CUBE, 'arrow': Marker.ARROW, 'sphere': Marker.SPHERE}
 # ~/stop_margin's one dimension: its label lists the fields of data, in order
 STOP_MARGIN_LABEL = ','.join(STOP_MARGIN_FIELDS)
 
@@ -130,6 +135,7 @@ class RateGovernorNode(Node):
             raise ParameterError(f'invalid qos_overrides of a command topic: {err}') from err
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.margin_pub = self.create_publisher(Float64MultiArray, '~/stop_margin', 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 1)
         self.motion: StopMargin = None
         self.motion_stamp = None
         self.description_pub = None
@@ -153,6 +159,7 @@ class RateGovernorNode(Node):
         self.last_published_level = None
         self.watchdog = self.create_timer(WATCHDOG_PERIOD, self._watchdog)
         self.motion_timer = self.create_timer(MONITOR_PERIOD, self._monitor_motion)
+        self.marker_timer = self.create_timer(MARKER_PERIOD, self._publish_markers)
         self.diag_timer = self.create_timer(self.config.diagnostic_period,
                                             self._publish_diagnostics)
         self.get_logger().info(
@@ -341,6 +348,46 @@ class RateGovernorNode(Node):
             self._log_throttled('error', f'motion monitor: {self.motion.reason}', key='motion')
         if self.motion.level != before:
             self._publish_diagnostics()
+
+    def _publish_markers(self) -> None:
+        """
+        Publish ``~/markers``: zones, payload box, twists and stop envelope, in the base frame.
+
+        Nothing while there is no fresh joint state. The array starts with a DELETEALL, so
+        shapes that are gone (a zone removed at run time) leave RViz too.
+        """
+        q, _ = self.monitor.latest(self._now())
+        if q is None:
+            return
+        cfg = self.config
+        state = self.governor.arm.state(q)
+        last = self.last
+        travel = math.nan
+        if self.motion is not None:
+            travel = self.motion.travel_m
+        elif last.estimate is not None and last.estimate.stop is not None:
+            travel = last.estimate.stop.distance
+        shapes = scene(cfg, state.tip_in_base, state.rot_base_command @ state.rot_tool_command.T,
+                       state.rot_base_command, last.twist, last.max_safe, travel)
+        stamp = self.get_clock().now().to_msg()
+        markers = [Marker(action=Marker.DELETEALL)]
+        counts = {}
+        for shape in shapes:
+            marker = Marker(ns=shape.ns, id=counts.get(shape.ns, 0),
+                            type=_MARKER_TYPES[shape.kind], action=Marker.ADD, text=shape.name)
+            counts[shape.ns] = marker.id + 1
+            marker.header.frame_id = cfg.base_frame
+            marker.header.stamp = stamp
+            (marker.pose.position.x, marker.pose.position.y,
+             marker.pose.position.z) = shape.position
+            (marker.pose.orientation.x, marker.pose.orientation.y, marker.pose.orientation.z,
+             marker.pose.orientation.w) = shape.orientation
+            marker.scale.x, marker.scale.y, marker.scale.z = shape.size
+            marker.color = ColorRGBA(r=shape.colour[0], g=shape.colour[1], b=shape.colour[2],
+                                     a=shape.colour[3])
+            marker.points = [Point(x=p[0], y=p[1], z=p[2]) for p in shape.points]
+            markers.append(marker)
+        self.marker_pub.publish(MarkerArray(markers=markers))
 
     def _watchdog(self) -> None:
         if self.timed_out or self.last_command_time is None:
