@@ -18,6 +18,8 @@ setup(
         (os.path.join('share', package_name, 'bags', 'srms_32k_session'),
          glob('test/bags/srms_32k_session/*')),
         (os.path.join('share', package_name, 'bags', 'faults'), glob('test/bags/faults/*')),
+        (os.path.join('share', package_name, 'bags', 'srms_32k_berthing'),
+         glob('test/bags/srms_32k_berthing/*')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'matplotlib'],
     zip_safe=True,

@@ -43,8 +43,8 @@ BRAKES = [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
 SESSION_DEPTH = 'qos_overrides./rate_governor/cmd_in.subscription.depth:=100'
 
 
-def governor_argv(*params):
-    argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', CONFIG_32K,
+def governor_argv(*params, config=CONFIG_32K):
+    argv = [venv_executable('rate_governor'), '--ros-args', '--params-file', config,
             '-p', 'use_sim_time:=true', '-p', 'stamped:=true']
     for item in params:
         argv += ['-p', item]
@@ -55,9 +55,9 @@ def replay_argv(bag, output, rate):
     return [venv_executable('rms_bag_replay'), *replay_arguments(bag, output, str(rate))]
 
 
-def run(bag, output, rate, params=(), during=None):
+def run(bag, output, rate, params=(), during=None, config=CONFIG_32K):
     """Run governor + replay; call ``during(governor_proc)`` while the replay plays."""
-    governor, gov_log = start_process(governor_argv(*params))
+    governor, gov_log = start_process(governor_argv(*params, config=config))
     replay, replay_log = start_process(replay_argv(bag, output, rate))
     try:
         if during:

@@ -9,6 +9,10 @@
   the configuration really changes.
 - ``faults``: 20 s with a joint-state dropout, a missing joint, non-finite joint positions and
   commands, a stamp going backward and a 1 kHz burst of commands.
+- ``srms_32k_berthing``: 57 s of berthing with ``config/srms_32k_berthing.yaml`` (the payload
+  bay's keep-out zones): full deflection toward the bay floor until the governor stops the
+  payload short of it, a lift, then full deflection across toward the starboard sill, at 25 Hz
+  like the session and with the arm integrated under the governed output the same way.
 
 Everything is a function of the seed: the same seed gives the same messages.
 
@@ -199,6 +203,60 @@ def write_faults(path: str, seed: int, governor: Governor) -> None:
                 _write_command(bag, t, u)
 
 
+# The berthing bag's script: (duration [s], stick) in order; held sticks have 0.3 s edges.
+# orbiter_body: +z is down toward the bay floor, +y toward the starboard sill.
+BERTHING_SCRIPT = ((0.5, (0.0,) * 6), (36.0, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)),
+                   (1.0, (0.0,) * 6), (6.0, (0.0, 0.0, -1.0, 0.0, 0.0, 0.0)),
+                   (1.0, (0.0,) * 6), (10.0, (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)),
+                   (2.0, (0.0,) * 6))
+# Its start [deg]: an inverse kinematics solution (the one of least Jacobian condition found)
+# for the tool at (24.0, 0.0, 14.3716) m in the orbiter frame, tool x down, tool y aft: the
+# 12 ft x 50 ft payload hangs below it, its axis along the bay, centred over it (Xo 24 m, the
+# bay's middle; Yo 0), its bottom 0.3 m above the sills' top.
+BERTH_START_DEGREES = (-31.2219, 79.1895, -100.8177, -78.7621, 16.5698, 142.2192)
+BERTHING_CONFIG = 'srms_32k_berthing.yaml'
+
+
+def berthing_duration() -> float:
+    """Return the berthing script's length [s]."""
+    return sum(d for d, _ in BERTHING_SCRIPT)
+
+
+def berthing_stick(t: float) -> np.ndarray:
+    """Return the berthing script's stick at ``t`` [s]: full deflections with 0.3 s edges."""
+    start = 0.0
+    for duration, axes in BERTHING_SCRIPT:
+        if t < start + duration:
+            tau = t - start
+            gain = min(1.0, tau / 0.3, (duration - tau) / 0.3)
+            return np.asarray(axes) * max(0.0, gain)
+        start += duration
+    return np.zeros(6)
+
+
+def write_berthing(path: str, seed: int, governor: Governor) -> None:
+    """Write ``srms_32k_berthing`` (deterministic: the seed is not used)."""
+    sim = ArmSimulation(governor, np.radians(BERTH_START_DEGREES))
+    names = list(governor.config.joint_names)
+    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(berthing_duration())]
+    timeline += [(t, 'command') for t in _events(berthing_duration(), PERIOD / 2)]
+    with BagWriter(path, QOS) as bag:
+        for t, kind in _walk(sim, timeline):
+            if kind == 'joints':
+                bag.write_message(JOINT_TOPIC, JOINT_STATE, _ns(t),
+                                  joint_state(_ns(t), names, sim.q))
+            else:
+                u = berthing_stick(t)
+                sim.command(u)
+                _write_command(bag, t, u)
+
+
+def berthing_governor() -> Governor:
+    """Return the core governor the berthing bag is generated with."""
+    return build_governor(build_config(load_yaml_parameters(data_path('config',
+                                                                      BERTHING_CONFIG))))
+
+
 def default_governor() -> Governor:
     """Return the core governor the bags are generated with (``config/srms_32k.yaml``)."""
     return build_governor(build_config(load_yaml_parameters(data_path('config',
@@ -206,16 +264,17 @@ def default_governor() -> Governor:
 
 
 def make_bags(out_dir: str, seed: int = 1, force: bool = False) -> List[str]:
-    """Write both bags under ``out_dir``; return their paths."""
+    """Write the three bags under ``out_dir``; return their paths."""
     governor = default_governor()
     paths = []
-    for name, writer in (('srms_32k_session', write_session), ('faults', write_faults)):
+    for name, writer in (('srms_32k_session', write_session), ('faults', write_faults),
+                         ('srms_32k_berthing', write_berthing)):
         path = os.path.join(out_dir, name)
         if os.path.exists(path):
             if not force:
                 raise FileExistsError(f'{path} exists (use --force)')
             shutil.rmtree(path)
-        writer(path, seed, governor)
+        writer(path, seed, berthing_governor() if writer is write_berthing else governor)
         paths.append(path)
     return paths
 

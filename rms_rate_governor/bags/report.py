@@ -5,7 +5,10 @@ It reads a bag recorded by ``rms_bag_replay`` or ``ros2 bag record``, with the t
 ``/joint_states``, ``.../cmd_in``, ``.../cmd_out``, ``.../max_safe_twist`` and
 ``/diagnostics``, and computes per-axis statistics, the outputs above the safe speed of their
 moment, the time at the limit and the time from each joint-state dropout to the first zero
-output. It can also write a PNG plot.
+output. With ``--config`` naming the governor's parameter file, and keep-out zones in it, it
+also computes from the recorded joint states the clearance of the tool origin and the payload
+box's corners from each zone over time, and its closest approach. It can also write a PNG plot
+(with the clearance over time when there is one).
 
 Layer: bags (rosbag2 tools; uses the core).
 """
@@ -20,6 +23,10 @@ import numpy as np
 
 from .rosbag import deserialize, read_bag
 from .session import AXIS_NAMES
+from ..core.braked_stop import FloatingChain
+from ..core.governor import build_governor, urdf_text
+from ..core.params import build_config, load_yaml_parameters, ParameterError
+from ..core.scene import box_points, zone_distances
 
 # An output more than this much faster than its safe speed counts as above it.
 ABOVE_TOLERANCE = 1e-3
@@ -187,13 +194,63 @@ def analyse(data: Dict[str, object], joint_state_timeout: float = 0.5) -> Dict[s
     }
 
 
-def plot(data: Dict[str, object], path: str, title: str = '') -> None:
-    """Write a PNG: per axis, the command, the governed output and the safe speed."""
+def clearance(data: Dict[str, object], config_path: str) -> Optional[Dict[str, object]]:
+    """
+    Return the clearance from each keep-out zone over the recorded joint states.
+
+    The tool origin's and the payload box's corners' smallest signed distance from each zone
+    at each joint state that has every governed joint with finite positions. None when the
+    parameter file declares no zone.
+
+    :param data: from :func:`load`
+    :param config_path: the governor's parameter file
+    :returns: ``t`` [s], ``distances`` (states x zones) [m], ``names``, ``margin`` [m], and
+        ``closest``: per zone name its smallest distance [m] and when [s]
+    """
+    cfg = build_config(load_yaml_parameters(config_path))
+    if not cfg.zone_names:
+        return None
+    chain = FloatingChain(urdf_text(cfg), build_governor(cfg).arm)
+    points = box_points(cfg)
+    times, rows = [], []
+    for t, names, positions, _ in data['joints']:
+        where = {n: k for k, n in enumerate(names)}
+        if any(n not in where for n in cfg.joint_names) or len(positions) != len(names):
+            continue
+        q = np.array([positions[where[n]] for n in cfg.joint_names])
+        if not np.all(np.isfinite(q)):
+            continue
+        p, r = chain.tool_pose(q)
+        times.append(t)
+        rows.append(zone_distances(cfg, p + points @ r.T))
+    distances = np.array(rows).reshape(-1, len(cfg.zone_names))
+    times = np.array(times)
+    closest = {}
+    for k, name in enumerate(cfg.zone_names):
+        if len(times):
+            i = int(np.argmin(distances[:, k]))
+            closest[name] = {'closest_m': float(distances[i, k]), 'at_s': float(times[i])}
+    return {'t': times, 'distances': distances, 'names': list(cfg.zone_names),
+            'margin': float(cfg.clearance_margin), 'closest': closest}
+
+
+def plot(data: Dict[str, object], path: str, title: str = '',
+         clear: Optional[Dict[str, object]] = None) -> None:
+    """
+    Write a PNG: per axis, the command, the governed output and the safe speed.
+
+    :param clear: from :func:`clearance`: adds a panel of the clearance over time
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, grid = plt.subplots(3, 2, figsize=(13, 9), sharex=True)
+    rows = 4 if clear else 3
+    fig = plt.figure(figsize=(13, 3 * rows))
+    grid = [[fig.add_subplot(rows, 2, 2 * r + c + 1) for c in range(2)] for r in range(3)]
+    for row in grid:
+        for ax in row:
+            ax.sharex(grid[0][0])
     for k, name in enumerate(AXIS_NAMES):
         ax = grid[k % 3][k // 3]
         scale, unit = (1.0, 'm/s') if k < 3 else (180.0 / math.pi, 'deg/s')
@@ -221,6 +278,19 @@ def plot(data: Dict[str, object], path: str, title: str = '') -> None:
             ax.legend(lines[0] + extra[0], lines[1] + extra[1], loc='upper right', fontsize=8)
     for ax in grid[-1]:
         ax.set_xlabel('time [s]')
+    if clear:
+        ax = fig.add_subplot(rows, 1, rows)
+        ax.sharex(grid[0][0])
+        for k, name in enumerate(clear['names']):
+            ax.plot(clear['t'], clear['distances'][:, k], lw=1.2, label=name)
+        ax.axhline(clear['margin'], color='tab:red', ls='--', lw=1.0, label='clearance_margin')
+        top = float(np.max(clear['distances'], initial=1.0))
+        ax.set_ylim(min(0.0, float(np.min(clear['distances'], initial=0.0))),
+                    min(top, 5.0 * max(clear['margin'], 0.2)))
+        ax.set_ylabel('clearance [m]')
+        ax.set_xlabel('time [s]')
+        ax.grid(alpha=0.3)
+        ax.legend(loc='upper right', fontsize=8)
     fig.suptitle(title or 'rate governor: command, governed output, safe speed')
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -244,6 +314,9 @@ def format_report(report: Dict[str, object]) -> str:
                  for d in report['dropouts']) or 'none'),
              'diagnostics: ' + ', '.join(f'{k} {v}' for k, v in
                                          report['diagnostics_levels'].items()),
+             *[f'closest approach to {name}: {c["closest_m"]:.4f} m at {c["at_s"]:.2f} s '
+               f'(margin {report["clearance_margin_m"]:g} m)'
+               for name, c in report.get('clearance', {}).items()],
              f'{"axis":<6}{"cmd max":>10}{"gov max":>10}{"gov mean":>10}{"safe min":>10}'
              f'{"safe max":>10}  unit']
     for name, row in report['axes'].items():
@@ -261,15 +334,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--plot', metavar='FILE.png', help='write a plot')
     parser.add_argument('--joint-state-timeout', type=float, default=0.5,
                         help='gaps longer than this are dropouts [s]')
+    parser.add_argument('--config', metavar='FILE.yaml',
+                        help="the governor's parameter file: with keep-out zones in it, the "
+                             'clearance over time is reported and plotted')
     args = parser.parse_args(argv)
     try:
         data = load(args.bag)
-    except (ValueError, FileNotFoundError) as err:
+        clear = clearance(data, args.config) if args.config else None
+    except (ValueError, FileNotFoundError, ParameterError) as err:
         print(f'rms_bag_report: {err}', file=sys.stderr)
         return 2
     report = analyse(data, args.joint_state_timeout)
+    if clear:
+        report['clearance_margin_m'] = clear['margin']
+        report['clearance'] = clear['closest']
     if args.plot:
-        plot(data, args.plot, title=f'rate governor replay: {args.bag}')
+        plot(data, args.plot, title=f'rate governor replay: {args.bag}', clear=clear)
     print(json.dumps(report, indent=1) if args.json else format_report(report))
     return 0
 

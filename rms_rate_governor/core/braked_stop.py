@@ -37,6 +37,7 @@ import pinocchio as pin
 from . import stop_kernel
 from .mass import MassProperties
 from .model import ArmModel, ModelError
+from .scene import box_points
 
 # The chain's structure for the kernels: bodies 0 (the base) to N, each after the first moved by
 # one joint. ``joint[i]`` is the joint_names index of body i's joint (-1 for the base);
@@ -59,6 +60,8 @@ _AIM = 0.992
 _FIRST = 0.7
 _BAND = 0.007
 _MAX_RUNS = 8
+# vouched runs tried before giving up
+_VOUCH_TRIES = 4
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
 
 
@@ -160,12 +163,7 @@ def zones_of(config) -> stop_kernel.Zones:
 
     The points are the tool origin and, with ``payload_box``, its eight corners (tool frame).
     """
-    points = [np.zeros(3)]
-    if config.payload_box.size:
-        centre, half = config.payload_box[:3], config.payload_box[3:]
-        for signs in np.array(np.meshgrid(*[(-1.0, 1.0)] * 3)).T.reshape(-1, 3):
-            points.append(centre + signs * half)
-    return stop_kernel.make_zones(np.array(points), config.keepout_boxes,
+    return stop_kernel.make_zones(box_points(config), config.keepout_boxes,
                                   config.keepout_half_spaces)
 
 
@@ -551,7 +549,8 @@ class BrakedStop:
                 break
             sets = [corner]
         # vouch: the finer integration plus the error bound must be inside
-        for _ in range(3):
+        vouched = []
+        for _ in range(_VOUCH_TRIES):
             ratio, stops, k = worst(scale, dt, True, found)
             runs += len(sets)
             if stops[k].too_fast:
@@ -563,7 +562,11 @@ class BrakedStop:
             if ratio <= 1.0:
                 return SafeScale(scale, stops[k], sets[k].label, runs,
                                  limit=binding_limit(stops[k], limits))
-            scale *= math.sqrt(_AIM / ratio)
+            # the next try: the secant through the vouched runs (a zone's error bound need not
+            # shrink with the square of the speed), from the square law for the first
+            vouched.append((scale, ratio))
+            scale = _next_scale(vouched) if len(vouched) > 1 else scale * math.sqrt(
+                _AIM / ratio)
             dt = dt_for(scale, t_unit)
             found = None
         return SafeScale(0.0, stops[k], sets[k].label, runs,

@@ -122,3 +122,38 @@ def scene(config, tip: np.ndarray, rot_base_tool: np.ndarray, rot_base_command: 
         shapes.append(Shape('sphere', 'stop_envelope', 'tool', _tuple(tip),
                             size=(2.0 * stop_travel,) * 3, colour=ENVELOPE_COLOUR))
     return shapes
+
+
+def zone_distances(config, points: np.ndarray) -> np.ndarray:
+    """
+    Return each keep-out zone's smallest signed distance from ``points`` (base frame) [m].
+
+    In numpy, apart from the compiled one of the stop kernel (the simulator and
+    ``rms_bag_report`` use this one): outside a box the distance to it, inside minus the
+    distance to its nearest face; a half-space's plane distance along its unit normal,
+    positive on the free side.
+
+    :param points: (k, 3) [m]
+    """
+    out = []
+    for box in config.keepout_boxes.reshape(-1, 6):
+        excess = np.abs(points - 0.5 * (box[:3] + box[3:])) - 0.5 * (box[3:] - box[:3])
+        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
+        inside = np.minimum(np.max(excess, axis=1), 0.0)
+        out.append(float(np.min(outside + inside)))
+    for plane in config.keepout_half_spaces.reshape(-1, 6):
+        normal = plane[3:] / np.linalg.norm(plane[3:])
+        out.append(float(np.min((points - plane[:3]) @ normal)))
+    return np.array(out)
+
+
+def box_points(config) -> np.ndarray:
+    """Return the tool origin and the payload box's corners, tool frame (k, 3) [m]."""
+    points = [np.zeros(3)]
+    if config.payload_box.size:
+        centre, half = config.payload_box[:3], config.payload_box[3:]
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                for sz in (-1.0, 1.0):
+                    points.append(centre + np.array([sx, sy, sz]) * half)
+    return np.array(points)

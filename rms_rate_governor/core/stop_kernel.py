@@ -713,12 +713,14 @@ Zones = namedtuple('Zones', ('points', 'boxes', 'planes'))
 
 def make_zones(points, boxes, planes) -> Zones:
     """Return :data:`Zones` as the kernel takes them (contiguous float arrays, unit normals)."""
-    points = np.ascontiguousarray(np.reshape(np.asarray(points, dtype=float), (-1, 3)))
-    boxes = np.ascontiguousarray(np.reshape(np.asarray(boxes, dtype=float), (-1, 6)))
-    planes = np.array(np.reshape(np.asarray(planes, dtype=float), (-1, 6)))
+    # fresh writable copies: a read-only array (a parameter's) is another type to numba, and a
+    # second type would be a second compilation
+    points = np.array(np.reshape(np.asarray(points, dtype=float), (-1, 3)), order='C')
+    boxes = np.array(np.reshape(np.asarray(boxes, dtype=float), (-1, 6)), order='C')
+    planes = np.array(np.reshape(np.asarray(planes, dtype=float), (-1, 6)), order='C')
     for row in planes:
         row[3:] /= np.linalg.norm(row[3:])
-    return Zones(points, boxes, np.ascontiguousarray(planes))
+    return Zones(points, boxes, planes)
 
 
 # no zones: the clearance is not measured (the tool origin is the one point, never used)

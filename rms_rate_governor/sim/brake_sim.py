@@ -45,6 +45,7 @@ import mujoco
 import numpy as np
 
 from ..core.params import GovernorConfig
+from ..core.scene import box_points, zone_distances
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,9 @@ class SimResult:
         not held at the end
     :param rotor_motion: compliant: the largest brake-side excursion [rad] over the hold
         window, the regularized friction's creep (0 for a rigid run)
+    :param clearance: with ``track_zones``, per keep-out zone (boxes, then half-spaces) the
+        smallest signed distance of the tool origin and the payload box's corners from it over
+        the run, sampled where the travel is [m]; () otherwise
     """
 
     travel: float
@@ -132,6 +136,7 @@ class SimResult:
     stopped: bool
     held_time: Optional[float] = None
     rotor_motion: float = 0.0
+    clearance: Tuple[float, ...] = ()
 
 
 def _rotation_angle(rot: np.ndarray) -> float:
@@ -305,12 +310,15 @@ class BrakeSim:
         momentum = np.linalg.norm((full @ qvel)[:3])
         return qvel, float(momentum)
 
-    def run(self, q: Sequence[float], twist: Sequence[float]) -> SimResult:
+    def run(self, q: Sequence[float], twist: Sequence[float],
+            track_zones: bool = False) -> SimResult:
         """
         Start at ``q`` with the tool moving at ``twist`` relative to the base, brake, measure.
 
         :param q: joint positions [rad], joint_names order
         :param twist: ``[v; w]`` in the command frame [m/s, rad/s]
+        :param track_zones: also measure the clearance of the tool origin and the payload
+            box's corners from the keep-out zones (:attr:`SimResult.clearance`)
         """
         opts = self.options
         m, d = self.model, self.data
@@ -320,6 +328,8 @@ class BrakeSim:
         m.dof_frictionloss[:] = 0.0 if opts.brake_delay > 0.0 else self.friction
         mujoco.mj_forward(m, d)
         p0, r0 = self._relative()
+        points = box_points(self.config) if track_zones else None
+        clearance = zone_distances(self.config, p0 + points @ r0.T) if track_zones else None
         travel = angle = 0.0
         rest_since = None
         steps_max = int(opts.max_time / self.timestep)
@@ -341,6 +351,8 @@ class BrakeSim:
             p, r = self._relative()
             travel = max(travel, float(np.linalg.norm(p - p0)))
             angle = max(angle, _rotation_angle(r0.T @ r))
+            if track_zones:
+                clearance = np.minimum(clearance, zone_distances(self.config, p + points @ r.T))
             if compliant:
                 at_rest = braking and self.brakes_hold()
             else:
@@ -368,7 +380,8 @@ class BrakeSim:
                          final_angle=_rotation_angle(r0.T @ r), stop_time=float(d.time),
                          momentum=momentum, stopped=stopped,
                          held_time=rest_since if compliant and stopped else None,
-                         rotor_motion=rotor_motion if stopped and rotor_motion else 0.0)
+                         rotor_motion=rotor_motion if stopped and rotor_motion else 0.0,
+                         clearance=tuple(clearance.tolist()) if track_zones else ())
 
     def ratio(self, q, twist, distance_limit: float, angle_limit: float,
               measure: str = 'both') -> Tuple[float, SimResult]:

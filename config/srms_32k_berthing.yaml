@@ -1,0 +1,53 @@
+# The berthing scenario (rms_make_bags: test/bags/srms_32k_berthing): the Shuttle RMS lowering
+# a 32,000 lbm payload into the payload bay. The payload is a homogeneous cylinder 12 ft
+# (3.6576 m) in diameter and 50 ft (15.24 m) long, grappled on its side at the midpoint: the
+# paper's 15 ft x 60 ft cylinder fills the bay's whole width, so no margin could be kept beside
+# it; this one leaves 18 in (0.457 m) on each side. Everything else is config/srms_32k.yaml:
+# the paper's "old" nominal limits for 32,000 lbm (0.153 ft/s, 0.498 deg/s) and the bay's zones.
+rate_governor:
+  ros__parameters:
+    joint_names: [shoulder_yaw, shoulder_pitch, elbow_pitch, wrist_pitch, wrist_yaw, wrist_roll]
+    base_frame: orbiter
+    tool_frame: ee_tip
+    command_frame: orbiter_body
+    mode: full_deflection
+    # Brake slip torques fitted to the paper's translational tables [N m].
+    brake_torques: [805.0, 805.0, 565.0, 281.0, 281.0, 281.0]
+    stop_distance: 0.6096                      # 2 ft [m]
+    stop_angle: 0.17453292519943295            # 10 deg [rad]
+    # One command period (25 Hz): the arm moves on a governed twist until the next command's
+    # decision, so the predicted stop starts with that long a coast. Without it the payload,
+    # crawling at the margin, ends a few micrometres inside it (measured on this scenario).
+    brake_delay: 0.04
+    # Orbiter, 220,000 lbm; CG (1090, 0, 375) in, structural frame.
+    base_mass: 99790.32
+    base_com: [27.686, 0.0, 9.525]
+    base_inertia: [1070000.0, 0.0, 0.0, 7800000.0, 0.0, 8190000.0]
+    payload_mass: 14514.95584
+    payload_com: [1.8288, 0.0, 0.0]
+    payload_inertia: [293070.418999, 0.0, 0.0, 24272.703414, 0.0, 293070.418999]
+    # Keep-out zones: the Orbiter's payload bay in the orbiter structural frame [m] (README,
+    # "Keep-out zones"). X: the bay from the forward bulkhead Xo 582 in (14.7828 m) to the aft
+    # bulkhead Xo 1307 in (33.1978 m), 725 in: the 60 ft midfuselage. Y, Z: the 15 ft payload
+    # envelope, a cylinder of radius 90 in (2.286 m) about Yo 0, Zo 400 in (10.16 m, the Xo-Yo
+    # reference plane), so the bay floor is below Zo 310 in (7.874 m) and the sills start at
+    # |Yo| 90 in. Estimates, not sourced: the sills' top at Zo 410 in (10.414 m), below the arm's
+    # shoulder (Zo 433.5 in), and 18 in wide (to |Yo| 108 in, the shoulder's Yo); the floor and
+    # the aft bulkhead 30 in thick, the bulkhead up to the envelope's top, Zo 490 in (12.446 m).
+    keepout_names: [port_sill, starboard_sill, floor, aft_bulkhead]
+    keepout_boxes: [14.7828, -2.7432, 7.874, 33.1978, -2.286, 10.414,
+                    14.7828, 2.286, 7.874, 33.1978, 2.7432, 10.414,
+                    14.7828, -2.286, 7.112, 33.1978, 2.286, 7.874,
+                    33.1978, -2.7432, 7.874, 33.9598, 2.7432, 12.446]
+    # The payload's extent: the box around the 12 ft x 50 ft cylinder, tool frame (its CoM
+    # 1.8288 m along x, its axis along y) [m].
+    payload_box: [1.8288, 0.0, 0.0, 1.8288, 7.62, 1.8288]
+    clearance_margin: 0.3048                   # 1 ft [m], a choice: no source gives one
+    nominal_linear_speed: 0.0466344             # 0.153 ft/s [m/s]
+    nominal_angular_speed: 0.00869174           # 0.498 deg/s [rad/s]
+    max_linear_speed: 0.6096                   # 2.0 ft/s [m/s]
+    max_angular_speed: 0.083077                # 4.76 deg/s [rad/s]
+    # SRMS coarse joint rates 1.27, 1.27, 1.78, 2.64, 2.64, 2.64 deg/s [rad/s].
+    joint_rate_limits: [0.022166, 0.022166, 0.031067, 0.046077, 0.046077, 0.046077]
+    joint_state_timeout: 0.5
+    command_timeout: 0.25
