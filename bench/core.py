@@ -31,11 +31,12 @@ def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
     return out
 
 
-def measure(estimator, n, seed, zones=True):
+def measure(estimator, n, seed, zones=True, clock=time.perf_counter):
     """
     Return the per-command times [us] of ``n`` steps with random q and commands.
 
     :param zones: keep the bundled file's keep-out zones (the payload bay; braked_stop only)
+    :param clock: the clock read around each step (wall time by default)
     """
     values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
     values.update(estimator=estimator, mode='proportional')
@@ -49,9 +50,9 @@ def measure(estimator, n, seed, zones=True):
     governor.step(qs[0], commands[0])
     times = np.empty(n)
     for k in range(n):
-        start = time.perf_counter()
+        start = clock()
         governor.step(qs[k], commands[k])
-        times[k] = time.perf_counter() - start
+        times[k] = clock() - start
     return times * 1e6
 
 
@@ -68,12 +69,16 @@ def main(argv=None):
     parser.add_argument('--estimators', nargs='+', default=['paper', 'braked_stop'])
     parser.add_argument('--no-zones', action='store_true',
                         help="clear the bundled file's keep-out zones")
+    parser.add_argument('--thread-time', action='store_true',
+                        help="time the steps by the thread's CPU time, not the wall clock (on "
+                             'a shared machine, waits for a core are then not counted)')
     args = parser.parse_args(argv)
     result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
                           'cpus': os.cpu_count()}, 'n': args.n}
     print(f'{"estimator":<12}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
     for name in args.estimators:
-        t = measure(name, args.n, args.seed, not args.no_zones)
+        t = measure(name, args.n, args.seed, not args.no_zones,
+                    time.thread_time if args.thread_time else time.perf_counter)
         result[f'core_{name}_median_us'] = float(np.median(t))
         result[f'core_{name}_p99_us'] = float(np.percentile(t, 99))
         print(f'{name:<12}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}{np.mean(t):>12.1f}')
