@@ -74,3 +74,34 @@ def test_parameter_page_and_readme_table_are_the_contract(repo):
     assert first_table() in readme, \
         'regenerate: .venv/bin/python -m rms_rate_governor.core.params --first'
     assert len(FIRST) == 10 and set(FIRST) <= set(SPECS)
+
+
+def test_berthing_config(repo):
+    # the berthing scenario's payload: 32,000 lbm as a 12 ft x 50 ft cylinder grappled on its
+    # side, its box around it; the bay's four zones; one command period of brake delay
+    cfg = build_config(load_yaml_parameters(os.path.join(repo, 'config',
+                                                         'srms_32k_berthing.yaml')))
+    expected = cylinder_payload(32000.0 * LBM, diameter=12 * 0.3048, length=50 * 0.3048,
+                                grapple_offset=6 * 0.3048)
+    assert cfg.payload_mass == pytest.approx(expected['payload_mass'], rel=1e-9)
+    assert cfg.payload_com.tolist() == pytest.approx(expected['payload_com'], rel=1e-9)
+    assert cfg.payload_inertia.tolist() == pytest.approx(expected['payload_inertia'], rel=1e-9)
+    assert cfg.payload_box.tolist() == pytest.approx([6 * 0.3048, 0.0, 0.0, 6 * 0.3048,
+                                                      25 * 0.3048, 6 * 0.3048], rel=1e-12)
+    assert cfg.zone_names == ('port_sill', 'starboard_sill', 'floor', 'aft_bulkhead')
+    assert cfg.brake_delay == 0.04 and cfg.clearance_margin == pytest.approx(0.3048)
+
+
+@pytest.mark.parametrize('payload', sorted(PAYLOAD_LBM))
+def test_config_files_declare_the_payload_bay(repo, payload):
+    # README, "Keep-out zones": the bay Xo 582 to 1307 in, the 15 ft envelope about Zo 400 in
+    cfg = build_config(load_yaml_parameters(os.path.join(repo, 'config',
+                                                         f'srms_{payload}.yaml')))
+    inch = 0.0254
+    assert cfg.zone_names == ('port_sill', 'starboard_sill', 'floor', 'aft_bulkhead')
+    boxes = cfg.keepout_boxes.reshape(-1, 6)
+    assert boxes[2].tolist() == pytest.approx([582 * inch, -90 * inch, 280 * inch,
+                                               1307 * inch, 90 * inch, 310 * inch], abs=1e-9)
+    assert boxes[0, 4] == pytest.approx(-90 * inch) and boxes[1, 1] == pytest.approx(90 * inch)
+    assert boxes[3, 0] == pytest.approx(1307 * inch)
+    assert cfg.payload_box.tolist() == pytest.approx([2.286, 0, 0, 2.286, 9.144, 2.286])

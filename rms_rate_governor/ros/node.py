@@ -53,8 +53,9 @@ QOS_OVERRIDES = 'qos_overrides.'
 LOG_THROTTLE = 1.0
 DIAGNOSTIC_NAME = 'rate_governor: payload rate limit'
 # How often the motion monitor predicts the braked stop of the arm's present motion, from the
-# newest joint state with velocities [s]: one stop and its error-bound run, about 2 ms with the
-# SRMS, so at most 2 % of the node's time.
+# newest joint state with velocities [s]: one stop and its error-bound run, a median of 2.6 ms
+# (at most 3.2 ms) of CPU with the SRMS and the bay's zones (2026-12-16), so about 3 % of one
+# core; a command that arrives meanwhile waits for it.
 MONITOR_PERIOD = 0.1
 # How often ~/markers is published [s]
 MARKER_PERIOD = 0.5
