@@ -9,6 +9,7 @@ the MuJoCo simulator from instants of the recording, keeps every corner of the p
 outside the clearance margin.
 """
 
+import json
 import os
 
 from helpers import REPO
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from rms_rate_governor.bags import generate as bag_gen
 from rms_rate_governor.bags.report import analyse, clearance
+from rms_rate_governor.bags.report import main as report_main
 from rms_rate_governor.core.governor import urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.sim.brake_sim import BrakeSim, SimOptions
@@ -102,3 +104,22 @@ def test_the_braked_approach_keeps_the_margin_in_mujoco(berthing):
             assert value >= cfg.clearance_margin - allowance, (t_out[k], name, value)
         worst = min(worst, min(result.clearance) - cfg.clearance_margin)
     print(f'braked from {len(picked)} instants: closest {worst:+.3g} m from the margin')
+
+
+def test_the_report_gives_the_clearance_and_plots_it(berthing, tmp_path, capsys):
+    data, cfg = berthing
+    png = tmp_path / 'berthing.png'
+    assert report_main([data['path'], '--json', '--config', CONFIG, '--plot', str(png)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['clearance_margin_m'] == cfg.clearance_margin
+    assert set(report['clearance']) == set(cfg.zone_names)
+    assert report['clearance']['floor']['closest_m'] == pytest.approx(cfg.clearance_margin,
+                                                                      abs=1e-3)
+    # a PNG with the clearance panel: taller than the plot without it
+    plain = tmp_path / 'plain.png'
+    assert report_main([data['path'], '--plot', str(plain)]) == 0
+    from matplotlib.image import imread
+    assert imread(str(png)).shape[0] > imread(str(plain)).shape[0]
+    # a parameter file that cannot be read is an error with the reason
+    assert report_main([data['path'], '--config', str(tmp_path / 'none.yaml')]) == 2
+    assert 'cannot read' in capsys.readouterr().err
