@@ -254,7 +254,7 @@ def analyse(stamps: np.ndarray, received: np.ndarray, published: int) -> dict:
 
 
 def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
-        raw: bool = False, params: Sequence[str] = (), attach=None) -> dict:
+        raw: bool = False, params: Sequence[str] = (), attach=None, config: str = '') -> dict:
     """
     Run one measurement and return its figures.
 
@@ -265,6 +265,7 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     :param raw: also return the latencies [ms] under ``latency_ms``, and the stamps and receive
         times [ns, wall clock] under ``stamps_ns`` and ``received_ns`` (numpy arrays)
     :param params: more ``name:=value`` parameters for the governor
+    :param config: the governor's params file (default: ``config/srms_32k.yaml``)
     :param attach: called with the node's pid and the run's scratch directory once the node has
         started; returns processes (observers) that are interrupted (SIGINT) at the end
     """
@@ -275,7 +276,7 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     tmp = tempfile.mkdtemp(prefix='rms_bench_')
     if node == 'governor':
         argv = [_executable('rate_governor'), '--ros-args', '--params-file',
-                os.path.join(REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true',
+                config or os.path.join(REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true',
                 '-p', 'command_timeout:=5.0']
         for param in params:
             argv += ['-p', param]

@@ -26,6 +26,7 @@ import platform
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 import core
@@ -34,10 +35,25 @@ import e2e
 # rounds of the 100 Hz comparison
 ROUNDS = 5
 # the governor with the paper's estimator: tens of microseconds a command, so that its tail
-# shows the node's machinery (rclpy, executor, timers, DDS) rather than braked_stop's compute
+# shows the node's machinery (rclpy, executor, timers, DDS) rather than braked_stop's compute.
+# It predicts no path, so it runs on the config without the payload bay's keep-out zones.
 PAPER = ('estimator:=paper',)
 NODES = {'governor': ('governor', ()), 'governor_paper': ('governor', PAPER),
          'relay': ('relay', ())}
+
+
+def config_without_zones() -> str:
+    """Write ``config/srms_32k.yaml`` without its keep-out zones to a file; return its path."""
+    import yaml
+    from rms_rate_governor.core.params import load_yaml_parameters, ZONE_PARAMETERS
+
+    values = load_yaml_parameters(os.path.join(e2e.REPO, 'config', 'srms_32k.yaml'))
+    for name in ZONE_PARAMETERS:
+        values.pop(name, None)
+    path = os.path.join(tempfile.mkdtemp(prefix='rms_bench_'), 'srms_32k_no_zones.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump({'rate_governor': {'ros__parameters': values}}, stream)
+    return path
 
 
 @contextlib.contextmanager
@@ -95,12 +111,14 @@ def main(argv=None) -> int:
               f'p99 {results[f"core_{name}_p99_us"]:.1f} us (medians of the repeats '
               f'{", ".join(f"{m:.1f}" for m, _ in repeats)})', flush=True)
     runs = {}
+    configs = {'governor_paper': config_without_zones()}
     # 100 Hz: the nodes alternate in rounds, so that the machine's drift (this VM's latencies
     # move by 20 % between minutes) falls on all alike
     rounds = {name: [] for name in NODES}
     for _ in range(ROUNDS):
         for name, (node, params) in NODES.items():
-            rounds[name].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True, params=params))
+            rounds[name].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True, params=params,
+                                        config=configs.get(name, '')))
     for name, parts in rounds.items():
         runs[f'{name}_100hz'] = merge(parts)
         print(f'{name} 100hz: ' + summary(runs[f'{name}_100hz']), flush=True)
@@ -108,7 +126,8 @@ def main(argv=None) -> int:
     # (qos_overrides for the governor), what a 1 kHz stream needs on a VM that stalls
     for rate, tag, depth in ((1000.0, '1khz_depth10', 10), (1000.0, '1khz', 100)):
         for name, (node, params) in NODES.items():
-            run = e2e.run(rate, args.n, node, depth=depth, params=params)
+            run = e2e.run(rate, args.n, node, depth=depth, params=params,
+                          config=configs.get(name, ''))
             runs[f'{name}_{tag}'] = run
             print(f'{name} {tag}: ' + summary(run), flush=True)
     # 100 Hz, depth 10, with the braking simulator on both cores
@@ -117,7 +136,7 @@ def main(argv=None) -> int:
         for _ in range(ROUNDS):
             for name, (node, params) in NODES.items():
                 parts[name].append(e2e.run(100.0, args.n // ROUNDS, node, raw=True,
-                                           params=params))
+                                           params=params, config=configs.get(name, '')))
     for name in NODES:
         runs[f'{name}_100hz_loaded'] = merge(parts[name])
         print(f'{name} 100hz_loaded: ' + summary(runs[f'{name}_100hz_loaded']), flush=True)
