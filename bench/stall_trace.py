@@ -274,7 +274,8 @@ def replay_main(args) -> int:
     result = tap_windows(tmp)
     result.update(node=args.node, rate_hz=args.rate, params=args.param)
     figures = analyse(result, args.threshold_ms)
-    figures.update(bag=args.bag, tapped=result['tapped'], tap_gap_max_ms=result['tap_gap_max_ms'])
+    figures.update(label=f'replaying at rate {args.rate:g}', bag=args.bag,
+                   tapped=result['tapped'], tap_gap_max_ms=result['tap_gap_max_ms'])
     if args.json:
         print(json.dumps(figures, indent=1))
         return 0
@@ -300,7 +301,8 @@ def _stall_text(kind: str, ms: float, stall: dict) -> str:
 
 def report(figures: dict) -> str:
     """Return the figures as text."""
-    lines = [f'{figures["node"]} at {figures["rate_hz"]:g} Hz {" ".join(figures["params"])}: '
+    where = figures.get('label') or f'at {figures["rate_hz"]:g} Hz'
+    lines = [f'{figures["node"]} {where} {" ".join(figures["params"])}: '
              f'p50 {figures["p50_ms"]:.2f}, p99 {figures["p99_ms"]:.2f}, p99.9 '
              f'{figures["p999_ms"]:.2f}, max {figures["max_ms"]:.2f} ms, lost '
              f'{figures["lost"]}; {figures["stall_count"]} commands over '

@@ -21,7 +21,7 @@ from rms_rate_governor.bags.report import main as report_main
 from rms_rate_governor.core.governor import urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.sim.brake_sim import BrakeSim, SimOptions
-from test_replay import BAGS, run, SESSION_DEPTH
+from test_replay import BAGS, run
 
 BERTHING = os.path.join(BAGS, 'srms_32k_berthing')
 CONFIG = os.path.join(REPO, 'config', bag_gen.BERTHING_CONFIG)
@@ -35,7 +35,7 @@ GRIP_TIME = 0.01
 @pytest.fixture(scope='module')
 def berthing(tmp_path_factory):
     out = str(tmp_path_factory.mktemp('rec') / 'berthing')
-    data, _ = run(BERTHING, out, 2.0, params=(SESSION_DEPTH,), config=CONFIG)
+    data, _ = run(BERTHING, out, 2.0, config=CONFIG)
     return data, build_config(load_yaml_parameters(CONFIG))
 
 
