@@ -57,7 +57,7 @@ def main() -> None:
     rows = []
     for label, scale, velocities in VARIANTS:
         noise = brake_tests.Noise().scaled(scale)
-        errors, widths, inside = [], [], 0
+        errors, widths, inside, jointly = [], [], 0, 0
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             stops = []
             for number, (time, position, rate) in enumerate(motions):
@@ -67,20 +67,26 @@ def main() -> None:
                 record = JointRecord(stamp[order] - stamp[order][0], q[order],
                                      qdot[order] if velocities else None, f'stop_{number}')
                 stops.extend(find_stops(record, settings))
+            held = []
             for fit, true in zip(fitter.fit(stops, settings), truth):
                 errors.append(fit.torque / true - 1.0)
                 widths.append((fit.high - fit.low) / 2.0 / fit.torque)
-                inside += fit.low <= true <= fit.high
+                held.append(fit.low <= true <= fit.high)
+            inside += sum(held)
+            # the governor needs the whole box: a seed counts when all six hold together
+            jointly += all(held)
         errors, widths = np.abs(errors), np.asarray(widths)
         rows.append({'variant': label, 'seeds': args.seeds, 'intervals': errors.size,
-                     'inside': int(inside), 'largest_error': float(errors.max()),
+                     'inside': int(inside), 'all_inside': int(jointly),
+                     'largest_error': float(errors.max()),
                      'median_error': float(np.median(errors)),
                      'median_half_width': float(np.median(widths)),
                      'largest_half_width': float(widths.max())})
-    print(f'{"variant":<32}{"inside":>10}{"max err %":>11}{"med err %":>11}'
+    print(f'{"variant":<32}{"inside":>10}{"all six":>9}{"max err %":>11}{"med err %":>11}'
           f'{"med +-%":>9}{"max +-%":>9}')
     for r in rows:
         print(f'{r["variant"]:<32}{r["inside"]:>5}/{r["intervals"]:<4}'
+              f'{r["all_inside"]:>5}/{r["seeds"]:<3}'
               f'{100 * r["largest_error"]:>11.2f}{100 * r["median_error"]:>11.2f}'
               f'{100 * r["median_half_width"]:>9.2f}{100 * r["largest_half_width"]:>9.2f}')
     loop = limits_loop(config_path, settings)

@@ -88,6 +88,8 @@ def test_fit_recovers_every_torque_within_3_percent(bundled):
     assert np.all((interval[:, 0] <= TRUE) & (TRUE <= interval[:, 1])), (interval, TRUE)
     # every joint slipped in a stop, as the bags were chosen
     assert all(j['slipped_in'] for j in bundled['joints'])
+    # simultaneous: each of the six intervals at 1 - 0.01 / 6 (Bonferroni), so all hold at 99 %
+    assert all(abs(j['level'] - (1.0 - 0.01 / 6)) < 1e-12 for j in bundled['joints'])
     # the tolerance written covers the interval about the torque written
     written = np.array(bundled['brake_torques'])
     tol = np.array(bundled['brake_torque_tolerance'])
@@ -96,6 +98,23 @@ def test_fit_recovers_every_torque_within_3_percent(bundled):
     # the model braked with the fitted torques follows the measured rates to their noise
     for stop in bundled['stops']:
         assert stop['rate_rms_residual_rad_s'] < 3 * brake_tests.RATE_NOISE
+
+
+def test_the_tolerance_written_is_never_below_the_configs(tmp_path, bundled):
+    # a config that declares 5 % on shoulder_yaw (wider than its fit) and 0.05 % on
+    # elbow_pitch (narrower): the first is kept, the second replaced by the fit's
+    with open(CONFIG_32K, encoding='utf-8') as stream:
+        doc = yaml.safe_load(stream)
+    declared = [0.05, 0.0, 0.0005, 0.0, 0.0, 0.0]
+    doc['rate_governor']['ros__parameters']['brake_torque_tolerance'] = declared
+    config = tmp_path / 'declared.yaml'
+    config.write_text(yaml.safe_dump(doc))
+    report = cli.run_fit([BAGS], str(config), SETTINGS)
+    fitted = np.array(bundled['brake_torque_tolerance'])
+    written = np.array(report['brake_torque_tolerance'])
+    assert fitted[0] < 0.05 and fitted[2] > 0.0005
+    np.testing.assert_array_equal(written, np.maximum(fitted, declared))
+    assert written[0] == 0.05 and written[2] == fitted[2]
 
 
 def test_cli_writes_a_params_file_the_governor_takes(tmp_path):
@@ -165,6 +184,30 @@ def test_a_joint_that_never_slips_gets_a_lower_bound_only(tmp_path, capsys):
         k = names.index(name)
         assert abs(fitted['brake_torques'][k] / TRUE[k] - 1.0) < 0.03
     assert out.read_text().count('never slipped') == 4
+
+
+@pytest.mark.parametrize('case', ['negative', 'reaches_zero', 'zero', 'too_wide'])
+def test_a_fit_too_uncertain_writes_nothing_and_exits_2(tmp_path, capsys, monkeypatch, case):
+    # the real fit of stop_1, with wrist_yaw's numbers replaced by ones noise could give
+    real = cli.BrakeFit.fit
+    numbers = {'negative': (-5.0, -20.0, 10.0), 'reaches_zero': (30.0, -1.0, 61.0),
+               'zero': (0.0, -3.0, 3.0), 'too_wide': (100.0, 4.0, 196.0)}[case]
+
+    def fit(self, stops, settings):
+        fits = real(self, stops, settings)
+        fits[4].torque, fits[4].low, fits[4].high = numbers
+        return fits
+
+    monkeypatch.setattr(cli.BrakeFit, 'fit', fit)
+    out = tmp_path / 'brakes.yaml'
+    assert cli.main([os.path.join(BAGS, 'stop_1'), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    expected = 'above the largest brake_torque_tolerance (0.9)' if case == 'too_wide' else \
+        'is not clear of zero: too uncertain to write'
+    assert 'rms_brake_fit: wrist_yaw: the ' in err and expected in err, err
+    assert 'brakes.yaml not written' in err and not out.exists()
+    # the bound is the contract's
+    assert cli.TOLERANCE_SPEC.upper == 0.9
 
 
 def _write_joint_bag(path, names, positions, velocities=None, period=0.04):

@@ -20,7 +20,10 @@ its slip torque is at least: :func:`holding_bound` gives that lower bound, and n
 
 The interval is the least-squares slope plus or minus a Student t quantile times its standard
 error, the standard error Newey-West's (residual-based, Bartlett weights), which stays honest when
-neighbouring samples' errors are correlated, as differentiated positions' are.
+neighbouring samples' errors are correlated, as differentiated positions' are. The intervals are
+simultaneous: the governor's guarantee covers the whole box of torques, so with ``m`` fitted
+joints each interval is at level ``1 - (1 - confidence) / m`` (Bonferroni), and all ``m`` hold
+the truth together with probability at least ``confidence``.
 
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
@@ -52,8 +55,9 @@ class FitSettings:
     :param min_run: fewest consecutive samples of a slipping stretch that is fitted
     :param onset_margin: samples closer than this after the onset are not fitted [s]
     :param smoothing: half-width of the local quadratic that differentiates positions [s]
-    :param confidence: two-sided level of the intervals; the lower bounds are one-sided at
-        ``(1 + confidence) / 2``
+    :param confidence: joint level of the fitted joints' intervals (each at
+        ``1 - (1 - confidence) / m`` with ``m`` fitted joints, Bonferroni); the lower bounds
+        are one-sided at ``(1 + confidence) / 2``
     :param bound_window: the holding torque of a held joint is averaged over windows this
         long [s]
     """
@@ -119,6 +123,7 @@ class JointFit:
     :param low: the interval's lower end [N m]
     :param high: the interval's upper end [N m]
     :param std_error: the Newey-West standard error [N m]
+    :param level: the two-sided level of this joint's own interval (Bonferroni's share)
     :param lower_bound: the largest holding torque found while held, one-sided bound [N m]
     :param samples: samples fitted
     :param stretches: slipping stretches fitted
@@ -131,6 +136,7 @@ class JointFit:
     low: Optional[float] = None
     high: Optional[float] = None
     std_error: Optional[float] = None
+    level: Optional[float] = None
     lower_bound: float = 0.0
     samples: int = 0
     stretches: int = 0
@@ -347,9 +353,11 @@ class BrakeFit:
                 fits[i].held_in.append(label)
                 bound = holding_bound(t[slipping_any], p[slipping_any, i], settings)
                 fits[i].lower_bound = max(fits[i].lower_bound, bound)
+        # simultaneous intervals: Bonferroni over the joints that get one
+        level = 1.0 - (1.0 - settings.confidence) / max(1, sum(1 for p in pieces if p))
         for i in range(n):
             if pieces[i]:
-                _slope_fit(fits[i], pieces[i], settings, lag_extra)
+                _slope_fit(fits[i], pieces[i], level, lag_extra)
             elif fits[i].held_in:
                 fits[i].status = 'lower_bound'
         return fits
@@ -410,8 +418,8 @@ def _newey_west_lag(n: int, extra: int) -> int:
     return max(int(math.floor(4.0 * (n / 100.0) ** (2.0 / 9.0))), extra)
 
 
-def _slope_fit(fit: JointFit, pieces, settings: FitSettings, lag_extra: int) -> None:
-    """Fit one slope with an intercept per stretch; fill ``fit``."""
+def _slope_fit(fit: JointFit, pieces, level: float, lag_extra: int) -> None:
+    """Fit one slope with an intercept per stretch, its interval at two-sided ``level``."""
     sxx = sxy = 0.0
     centred = []
     for t, p, sign in pieces:
@@ -431,9 +439,9 @@ def _slope_fit(fit: JointFit, pieces, settings: FitSettings, lag_extra: int) -> 
             meat += 2.0 * (1.0 - ell / (lag + 1.0)) * float(u[ell:] @ u[:-ell])
     dof = n_obs - len(pieces) - 1
     se = math.sqrt(max(meat, 0.0) * n_obs / max(dof, 1)) / sxx
-    half = t_quantile(0.5 + settings.confidence / 2.0, dof) * se
+    half = t_quantile(0.5 + level / 2.0, dof) * se
     fit.status = 'fitted'
-    fit.torque, fit.std_error = slope, se
+    fit.torque, fit.std_error, fit.level = slope, se, level
     fit.low, fit.high = slope - half, slope + half
     fit.samples, fit.stretches = n_obs, len(pieces)
 

@@ -6,10 +6,14 @@
 It reads the sensor_msgs/JointState of each rosbag2 bag (a directory of bags is taken as all
 the bags in it), finds the braked stops in them and fits every joint's slip torque with a
 confidence interval with :mod:`rms_rate_governor.core.brake_fit`, on the mass properties of
-``--config`` (the governor's parameter file). It writes ``brake_torques`` and a per-joint
-``brake_torque_tolerance`` that covers each interval. A joint held by its brake in every stop
-gets no estimate: it keeps the config's torque and tolerance, and the tool says so with the
-lower bound the stops give. Exit codes: 0 written, 2 bad input (message on stderr).
+``--config`` (the governor's parameter file). The intervals are simultaneous (Bonferroni over
+the fitted joints), as the governor's guarantee covers the whole box of torques. It writes
+``brake_torques`` and a per-joint ``brake_torque_tolerance`` that covers each interval, and is
+never smaller than the config's own tolerance for that joint. A joint held by its brake in
+every stop gets no estimate: it keeps the config's torque and tolerance, and the tool says so
+with the lower bound the stops give. A fit too uncertain to use (an interval that reaches
+zero, or a tolerance above the contract's bound) writes nothing. Exit codes: 0 written, 2 bad
+input or a fit too uncertain (message on stderr).
 
 Layer: tools (command-line programs over the other layers).
 """
@@ -29,10 +33,12 @@ from ..core.brake_fit import BrakeFit, BrakeFitError, find_stops, FitSettings, J
 from ..core.braked_stop import FloatingChain
 from ..core.governor import urdf_text
 from ..core.model import ArmModel, ModelError
-from ..core.params import build_config, load_yaml_parameters, ParameterError
+from ..core.params import build_config, load_yaml_parameters, ParameterError, SPECS
 from ..core.resources import data_path
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+# the contract's bounds of what is written
+TOLERANCE_SPEC = SPECS['brake_torque_tolerance']
 
 
 class InputError(ValueError):
@@ -163,7 +169,7 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
         stops.extend(found)
     fitter = BrakeFit(chain, bodies)
     fits = fitter.fit(stops, settings)
-    joints, torques, tolerances, warnings = [], [], [], []
+    joints, torques, tolerances, warnings, errors = [], [], [], [], []
     for i, (name, fit) in enumerate(zip(names, fits)):
         nominal = float(cfg.brake_torques[i])
         entry = {'joint': name, 'status': fit.status, 'config_torque': nominal,
@@ -171,22 +177,35 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
                  'lower_bound': fit.lower_bound if fit.held_in else None}
         tol = None
         if fit.status == 'fitted':
-            tol = tolerance(fit.torque, fit.low, fit.high)
             entry.update(torque=fit.torque, low=fit.low, high=fit.high,
-                         std_error=fit.std_error, relative_half_width=tol,
+                         std_error=fit.std_error, level=fit.level,
                          samples=fit.samples, stretches=fit.stretches)
             if fit.held_in and fit.lower_bound > fit.high:
                 warnings.append(f'{name}: held at {fit.lower_bound:.1f} N m in '
                                 f'{", ".join(fit.held_in)}, above the fitted interval\'s '
                                 f'{fit.high:.1f} N m: the stops disagree')
-            if tol > 0.9:
-                warnings.append(f'{name}: the interval [{fit.low:.1f}, {fit.high:.1f}] N m is '
-                                'wider than the largest tolerance (0.9); the value of the '
-                                'config is kept')
+            written = round(fit.torque, 2)
+            if not fit.low > 0.0 or not written > 0.0:
+                # a slip torque is positive: an interval that reaches zero bounds nothing
+                errors.append(f'{name}: the fitted torque {fit.torque:.1f} N m, interval '
+                              f'[{fit.low:.1f}, {fit.high:.1f}] N m, is not clear of zero: '
+                              'too uncertain to write')
                 entry['status'] = 'too_uncertain'
+            else:
+                tol = tolerance(fit.torque, fit.low, fit.high)
+                entry['relative_half_width'] = tol
+                # never tighter than the config declares: the fit adds knowledge, it does not
+                # remove the uncertainty the config owns (compliance, temperature, wear to come)
+                tol = max(tolerance(written, fit.low, fit.high), float(cfg.brake_tolerance[i]))
+                if tol > TOLERANCE_SPEC.upper:
+                    errors.append(f'{name}: the interval [{fit.low:.1f}, {fit.high:.1f}] N m '
+                                  f'needs a tolerance of {tol:g}, above the largest '
+                                  f'brake_torque_tolerance ({TOLERANCE_SPEC.upper:g}): too '
+                                  'uncertain to write')
+                    entry['status'] = 'too_uncertain'
         if entry['status'] == 'fitted':
-            torques.append(round(fit.torque, 2))
-            tolerances.append(tolerance(round(fit.torque, 2), fit.low, fit.high))
+            torques.append(written)
+            tolerances.append(tol)
         else:
             torques.append(nominal)
             tolerances.append(float(cfg.brake_tolerance[i]))
@@ -211,7 +230,8 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
     stop_reports = []
     for stop in stops:
         start = stop.fit_from
-        fitted_torques = np.array([j.get('torque') or t for j, t in zip(joints, torques)])
+        fitted_torques = np.array([j['torque'] if j['status'] == 'fitted' else t
+                                   for j, t in zip(joints, torques)])
         rates = simulate_rates(chain, bodies, fitted_torques, stop.position[start],
                                stop.rate[start], stop.time[start:])
         residual = stop.rate[start:] - rates
@@ -224,8 +244,9 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
             'rate_rms_residual_rad_s': float(np.sqrt(np.mean(residual ** 2))),
             '_time': stop.time[start:], '_measured': stop.rate[start:], '_fitted': rates})
     return {'config': config_path, 'confidence': settings.confidence,
-            'interval': 'least squares, Newey-West standard error, Student t',
-            'stops': stop_reports, 'joints': joints, 'warnings': warnings,
+            'interval': 'least squares, Newey-West standard error, Student t; simultaneous '
+                        '(Bonferroni over the fitted joints)',
+            'stops': stop_reports, 'joints': joints, 'warnings': warnings, 'errors': errors,
             'brake_torques': torques, 'brake_torque_tolerance': tolerances}
 
 
@@ -264,7 +285,8 @@ def _public(report: Dict[str, object]) -> Dict[str, object]:
 
 def format_report(report: Dict[str, object]) -> str:
     """Return the human-readable table."""
-    lines = [f'{len(report["stops"])} stops; {100 * report["confidence"]:g} % intervals',
+    lines = [f'{len(report["stops"])} stops; {100 * report["confidence"]:g} % simultaneous '
+             'intervals (Bonferroni)',
              f'{"joint":<16}{"status":<14}{"torque":>9}{"low":>9}{"high":>9}{"+-%":>7}'
              f'{"config":>9}  slipped in']
     for j in report['joints']:
@@ -290,7 +312,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--plot', help='PNG of measured and fitted joint rates per stop')
     parser.add_argument('--topic', help='JointState topic (default: the only one of the bag)')
     parser.add_argument('--confidence', type=float, default=FitSettings.confidence,
-                        help='two-sided level of the intervals')
+                        help='joint level of all the fitted intervals together')
     parser.add_argument('--rest-rate', type=float, default=FitSettings.rest_rate,
                         help='a joint at most this fast is at rest [rad/s]')
     args = parser.parse_args(argv)
@@ -304,19 +326,27 @@ def main(argv: Optional[List[str]] = None) -> int:
     except (InputError, BrakeFitError) as err:
         print(f'rms_brake_fit: {err}', file=sys.stderr)
         return 2
+    for warning in report['warnings']:
+        print(f'rms_brake_fit: {warning}', file=sys.stderr)
+    if report['errors']:
+        # a fit too uncertain to use: the report says what was found, and nothing is written
+        for error in report['errors']:
+            print(f'rms_brake_fit: {error}', file=sys.stderr)
+        print(f'rms_brake_fit: {args.out} not written', file=sys.stderr)
+        print(json.dumps(_public(report), indent=2) if args.json else format_report(report))
+        return 2
     stops = report['stops']
     comments = [f'rms_brake_fit: {len(stops)} stops from '
                 f'{", ".join(sorted({s["record"] for s in stops}))}',
                 f'with the mass properties of {os.path.basename(report["config"])}; '
-                f'tolerances cover the {100 * settings.confidence:g} % intervals']
+                f'tolerances cover the {100 * settings.confidence:g} % simultaneous intervals '
+                "(Bonferroni), and at least the config's"]
     comments += [f'note: {w}' for w in report['warnings']]
     with open(args.out, 'w', encoding='utf-8') as stream:
         stream.write(params_yaml(report['brake_torques'], report['brake_torque_tolerance'],
                                  comments))
     if args.plot:
         plot_fit(report, args.plot)
-    for warning in report['warnings']:
-        print(f'rms_brake_fit: {warning}', file=sys.stderr)
     if args.json:
         print(json.dumps(_public(report), indent=2))
     else:
