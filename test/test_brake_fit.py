@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -247,6 +248,21 @@ def test_malformed_input_exits_2_with_a_reason(tmp_path, capsys, case):
     err = capsys.readouterr().err
     assert err.startswith('rms_brake_fit: ') and expected in err, err
     assert not (tmp_path / 'out.yaml').exists()
+
+
+def test_a_bag_given_twice_is_counted_once(tmp_path):
+    stop_1 = os.path.join(BAGS, 'stop_1')
+    (tmp_path / 'link').symlink_to(BAGS)
+    twice = [BAGS, stop_1, stop_1 + os.sep, str(tmp_path / 'link' / 'stop_2')]
+    assert cli.bag_paths(twice) == cli.bag_paths([BAGS])
+    report = cli.run_fit(twice, None, SETTINGS)
+    assert len(report['stops']) == 6
+    # two bags of one name in different directories are two bags, labelled apart
+    for side in ('a', 'b'):
+        shutil.copytree(stop_1, tmp_path / side / 'stop_1')
+    named = cli.bag_paths([str(tmp_path / 'a'), str(tmp_path / 'b')])
+    assert named == [str(tmp_path / 'a' / 'stop_1'), str(tmp_path / 'b' / 'stop_1')]
+    assert report['stops'][0]['record'] == os.path.normpath(stop_1)
 
 
 def test_cli_exit_code_as_a_process(tmp_path):

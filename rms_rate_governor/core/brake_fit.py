@@ -314,8 +314,11 @@ class BrakeFit:
         lag_extra = 0
         pieces = [[] for _ in range(n)]
         fits = [JointFit('no_data') for _ in range(n)]
-        for stop in stops:
-            label = f'{stop.record}:{stop.index}'
+        labels = [f'{stop.record}:{stop.index}' for stop in stops]
+        if len(set(labels)) < len(labels):
+            # the labels say where each joint slipped or was held: they must be unique
+            raise BrakeFitError(f'stops of one name given twice: {sorted(labels)}')
+        for stop, label in zip(stops, labels):
             kinks: List[float] = []
             mom = self.momentum(stop.time, stop.position,
                                 held_at_zero(stop.time, stop.rate, settings, kinks))

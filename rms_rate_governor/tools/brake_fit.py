@@ -46,17 +46,31 @@ class InputError(ValueError):
 
 
 def bag_paths(paths: Sequence[str]) -> List[str]:
-    """Return the bags named: a bag directory itself, or every bag directly inside one."""
-    out = []
+    """
+    Return the bags named: a bag directory itself, or every bag directly inside one.
+
+    Each bag once, by its real path: a bag named twice, or named and inside a directory also
+    named, is one bag (its first mention), so its stops are not counted twice. The paths are
+    returned as given (normalized), and label the stops.
+    """
+    out, seen = [], set()
+
+    def add(bag: str) -> None:
+        real = os.path.realpath(bag)
+        if real not in seen:
+            seen.add(real)
+            out.append(os.path.normpath(bag))
+
     for path in paths:
         if os.path.isfile(os.path.join(path, 'metadata.yaml')):
-            out.append(path)
+            add(path)
         elif os.path.isdir(path):
             inside = sorted(os.path.join(path, d) for d in os.listdir(path)
                             if os.path.isfile(os.path.join(path, d, 'metadata.yaml')))
             if not inside:
                 raise InputError(f'{path} is neither a rosbag2 bag nor a directory of bags')
-            out.extend(inside)
+            for bag in inside:
+                add(bag)
         else:
             raise InputError(f'{path} does not exist')
     return out
@@ -116,8 +130,8 @@ def read_joint_states(path: str, joint_names: Sequence[str], topic: Optional[str
     if not np.all(np.isfinite(position)) or (velocity is not None and
                                              not np.all(np.isfinite(velocity))):
         raise InputError(f'{path}: non-finite joint positions or rates')
-    return JointRecord(time[order] - time[order][0], position, velocity, os.path.basename(
-        os.path.normpath(path)))
+    # the stops are labelled by the bag's whole path: two bags of one name stay apart
+    return JointRecord(time[order] - time[order][0], position, velocity, os.path.normpath(path))
 
 
 def tolerance(torque: float, low: float, high: float) -> float:
