@@ -317,6 +317,30 @@ def test_momentum_line_and_helpers_by_hand():
     assert all(f.status == 'lower_bound' for f in fit[:5])
 
 
+def test_a_joint_that_slips_briefly_is_neither_fitted_nor_held(tmp_path, capsys):
+    # wrist_roll slips 1.3 s; wrist_yaw stops 0.3 s after the onset, inside the 0.4 s margin
+    # before the first fitted sample: it slipped, so it was not held and bounds nothing
+    names = list(TRUTH['joint_names'])
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    time = np.arange(0, 3.0, 0.04)
+    rate = np.zeros((time.size, 6))
+    rate[:, 5] = np.maximum(0.002 - 0.0015 * np.maximum(time - 0.5, 0.0), 0.0)
+    rate[:, 4] = np.maximum(0.0005 - 0.0005 / 0.3 * np.maximum(time - 0.5, 0.0), 0.0)
+    position = q0 + np.cumsum(rate, axis=0) * 0.04
+    _write_joint_bag(tmp_path / 'brief', names, position, rate)
+    out = tmp_path / 'brakes.yaml'
+    assert cli.main([str(tmp_path / 'brief'), '--out', str(out), '--json']) == 0
+    captured = capsys.readouterr()
+    joints = json.loads(captured.out)['joints']
+    assert [j['status'] for j in joints] == ['lower_bound'] * 4 + ['slipped_briefly', 'fitted']
+    label = os.path.join(str(tmp_path), 'brief') + ':0'
+    assert joints[4]['slipped_briefly_in'] == [label] and joints[4]['held_in'] == []
+    assert joints[4]['lower_bound'] is None and 'torque' not in joints[4]
+    assert 'wrist_yaw slipped too briefly to fit' in captured.err
+    assert 'no lower bound' in captured.err
+    assert load_yaml_parameters(str(out))['brake_torques'][4] == NOMINAL[4]
+
+
 def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):
     # the loop of the README: --params-file config --params-file brakes.yaml
     import rclpy

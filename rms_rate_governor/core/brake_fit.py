@@ -117,8 +117,9 @@ class JointFit:
     """
     One joint's result.
 
-    :param status: ``fitted`` (slipped in some stop), ``lower_bound`` (held in every stop) or
-        ``no_data``
+    :param status: ``fitted`` (slipped long enough to fit in some stop), ``slipped_briefly``
+        (slipped after the onset in some stop, never long enough to fit: no number, no
+        bound), ``lower_bound`` (held from the onset on in every stop) or ``no_data``
     :param torque: the least-squares slip torque [N m] (None unless fitted)
     :param low: the interval's lower end [N m]
     :param high: the interval's upper end [N m]
@@ -128,7 +129,8 @@ class JointFit:
     :param samples: samples fitted
     :param stretches: slipping stretches fitted
     :param slipped_in: stops (record:index) in which it slipped
-    :param held_in: stops in which it was held throughout
+    :param held_in: stops in which it was held from the brakes' onset on
+    :param brief_in: stops in which it slipped after the onset, too briefly to fit
     """
 
     status: str
@@ -142,6 +144,7 @@ class JointFit:
     stretches: int = 0
     slipped_in: List[str] = field(default_factory=list)
     held_in: List[str] = field(default_factory=list)
+    brief_in: List[str] = field(default_factory=list)
 
 
 def t_quantile(p: float, dof: float) -> float:
@@ -350,8 +353,16 @@ class BrakeFit:
                             found = True
                 if found:
                     fits[i].slipped_in.append(label)
+            # held or slipped is decided from the brakes' onset on, not from the first fitted
+            # sample: a joint that stops within the onset margin slipped, it was not held
+            onset_at = int(np.searchsorted(stop.time, stop.onset, side='left'))
+            moved = np.any(np.abs(stop.rate[onset_at:]) > settings.rest_rate, axis=0)
             for i in range(n):
-                if label in fits[i].slipped_in or np.any(np.abs(r[:, i]) > settings.rest_rate):
+                if label in fits[i].slipped_in:
+                    continue
+                if moved[i]:
+                    # too briefly to fit; and its momentum bounds nothing, it was not held
+                    fits[i].brief_in.append(label)
                     continue
                 fits[i].held_in.append(label)
                 bound = holding_bound(t[slipping_any], p[slipping_any, i], settings)
@@ -361,6 +372,8 @@ class BrakeFit:
         for i in range(n):
             if pieces[i]:
                 _slope_fit(fits[i], pieces[i], level, lag_extra)
+            elif fits[i].brief_in:
+                fits[i].status = 'slipped_briefly'
             elif fits[i].held_in:
                 fits[i].status = 'lower_bound'
         return fits

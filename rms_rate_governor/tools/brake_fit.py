@@ -188,7 +188,9 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
         nominal = float(cfg.brake_torques[i])
         entry = {'joint': name, 'status': fit.status, 'config_torque': nominal,
                  'slipped_in': fit.slipped_in, 'held_in': fit.held_in,
-                 'lower_bound': fit.lower_bound if fit.held_in else None}
+                 'slipped_briefly_in': fit.brief_in,
+                 'lower_bound': fit.lower_bound if fit.status == 'lower_bound' or
+                 (fit.status == 'fitted' and fit.held_in) else None}
         tol = None
         if fit.status == 'fitted':
             entry.update(torque=fit.torque, low=fit.low, high=fit.high,
@@ -235,6 +237,10 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
                                 f'stop{"s" if held != 1 else ""}): '
                                 f'{bound}; no estimate, the {nominal:g} N m of the config '
                                 f'is kept{note}')
+            elif entry['status'] == 'slipped_briefly':
+                warnings.append(f'{name} slipped too briefly to fit (in '
+                                f'{", ".join(fit.brief_in)}): no estimate and no lower bound, '
+                                f'the {nominal:g} N m of the config is kept')
             elif entry['status'] == 'no_data':
                 warnings.append(f'{name}: no stop held it throughout or let it slip long '
                                 f'enough to fit; the {nominal:g} N m of the config is kept')
