@@ -12,7 +12,7 @@ import pytest
 from rms_rate_governor.bags.generate import twist_stamped
 from rms_rate_governor.bags.rosbag import BagWriter, deserialize, read_bag
 from rms_rate_governor.core.brake_fit import BrakeFit, find_stops, JointRecord, \
-    rates_from_positions, t_quantile
+    rates_from_positions, simulate_rates, t_quantile
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.tools import brake_fit as cli
 from rms_rate_governor.tools import brake_tests
@@ -339,6 +339,51 @@ def test_a_joint_that_slips_briefly_is_neither_fitted_nor_held(tmp_path, capsys)
     assert 'wrist_yaw slipped too briefly to fit' in captured.err
     assert 'no lower bound' in captured.err
     assert load_yaml_parameters(str(out))['brake_torques'][4] == NOMINAL[4]
+
+
+def _chain():
+    from rms_rate_governor.core.braked_stop import FloatingChain
+    from rms_rate_governor.core.governor import urdf_text
+    from rms_rate_governor.core.model import ArmModel
+    cfg = build_config(load_yaml_parameters(CONFIG_32K))
+    urdf = urdf_text(cfg)
+    chain = FloatingChain(urdf, ArmModel(urdf, cfg.joint_names, cfg.base_frame,
+                                         cfg.tool_frame, cfg.command_frame))
+    return chain, chain.bodies(cfg.base, cfg.payload)
+
+
+def test_the_held_bound_is_below_the_exact_holding_torque_with_positions_only():
+    # stop_1 on the estimator's own chain with the true brakes (2 ms steps): shoulder_yaw
+    # slips and drags wrist_yaw loose, the other four are held; their exact holding torques
+    # come from the simulation (H qdd + c, steps without a stick or a breakaway)
+    chain, bodies = _chain()
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    qdot0 = np.radians([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    step = 2e-3
+    grid = np.arange(0.0, 14.0, step)
+    rate = simulate_rates(chain, bodies, TRUE, q0, qdot0, grid, step)
+    position = q0 + np.vstack((np.zeros(6), step * np.cumsum(rate[1:], axis=0)))
+    moving = rate != 0.0
+    assert not moving[-100:].any()
+    exact = np.zeros(6)
+    for k in range(grid.size - 1):
+        if np.any(moving[k] != moving[k + 1]) or not np.any(moving[k]):
+            continue
+        h, c = chain.dynamics(bodies, position[k], rate[k])
+        torque = h @ ((rate[k + 1] - rate[k]) / step) + c
+        exact = np.maximum(exact, np.where(moving[k], 0.0, np.abs(torque)))
+    # measured at 25 Hz by 16-bit encoders, positions only
+    pick = slice(0, None, 20)
+    measured = np.round(position[pick] / brake_tests.ENCODER_STEP) * brake_tests.ENCODER_STEP
+    stops = find_stops(JointRecord(grid[pick], measured, None, 'model'))
+    fits = BrakeFit(chain, bodies).fit(stops)
+    held = [1, 2, 3, 5]
+    assert [fits[k].status for k in held] == ['lower_bound'] * 4
+    assert not moving[:, held].any()
+    for k in held:
+        assert 0.0 <= fits[k].lower_bound <= exact[k], (k, fits[k].lower_bound, exact[k])
+    # and it bounds something: elbow_pitch and wrist_roll are loaded clear of the noise
+    assert fits[2].lower_bound > 5.0 and fits[5].lower_bound > 10.0
 
 
 def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):

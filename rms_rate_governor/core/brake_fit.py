@@ -16,7 +16,8 @@ differentiated positions), never the accelerations, and pools every slipping str
 stop into one least-squares slope per joint (an intercept per stretch).
 
 A joint held by its brake during a whole stop has ``P_j`` changing at its holding torque, which
-its slip torque is at least: :func:`holding_bound` gives that lower bound, and no estimate.
+its slip torque is at least: :func:`holding_line` and :func:`holding_bound` give a one-sided
+lower bound from one slope over each held span, and no estimate.
 
 The interval is the least-squares slope plus or minus a Student t quantile times its standard
 error, the standard error Newey-West's (residual-based, Bartlett weights), which stays honest when
@@ -58,8 +59,6 @@ class FitSettings:
     :param confidence: joint level of the fitted joints' intervals (each at
         ``1 - (1 - confidence) / m`` with ``m`` fitted joints, Bonferroni); the lower bounds
         are one-sided at ``(1 + confidence) / 2``
-    :param bound_window: the holding torque of a held joint is averaged over windows this
-        long [s]
     """
 
     rest_rate: float = 2e-4
@@ -67,7 +66,6 @@ class FitSettings:
     onset_margin: float = 0.4
     smoothing: float = 0.4
     confidence: float = 0.99
-    bound_window: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -316,6 +314,7 @@ class BrakeFit:
         n = stops[0].position.shape[1]
         lag_extra = 0
         pieces = [[] for _ in range(n)]
+        held_lines: List[List[Tuple[float, float, int]]] = [[] for _ in range(n)]
         fits = [JointFit('no_data') for _ in range(n)]
         labels = [f'{stop.record}:{stop.index}' for stop in stops]
         if len(set(labels)) < len(labels):
@@ -329,9 +328,11 @@ class BrakeFit:
             t, r, p = stop.time[sl], stop.rate[sl], mom[sl]
             trim = settings.smoothing if stop.derived else 0.0
             clean = np.ones(t.size, dtype=bool)
+            lag_stop = 0
             if stop.derived:
                 period = float(np.median(np.diff(stop.time)))
-                lag_extra = max(lag_extra, int(math.ceil(2.0 * settings.smoothing / period)))
+                lag_stop = int(math.ceil(2.0 * settings.smoothing / period))
+                lag_extra = max(lag_extra, lag_stop)
                 # a differentiated rate is smeared over the smoothing window about every
                 # joint's stick or breakaway, and the momentum with it through H
                 for when in kinks:
@@ -365,11 +366,17 @@ class BrakeFit:
                     fits[i].brief_in.append(label)
                     continue
                 fits[i].held_in.append(label)
-                bound = holding_bound(t[slipping_any], p[slipping_any, i], settings)
-                fits[i].lower_bound = max(fits[i].lower_bound, bound)
+                # one line over the whole span in which others slip, without the samples that
+                # differentiated positions smear
+                span = slipping_any & clean
+                line = holding_line(t[span], p[span, i], _newey_west_lag(
+                    int(np.count_nonzero(span)), lag_stop))
+                if line is not None:
+                    held_lines[i].append(line)
         # simultaneous intervals: Bonferroni over the joints that get one
         level = 1.0 - (1.0 - settings.confidence) / max(1, sum(1 for p in pieces if p))
         for i in range(n):
+            fits[i].lower_bound = holding_bound(held_lines[i], settings)
             if pieces[i]:
                 _slope_fit(fits[i], pieces[i], level, lag_extra)
             elif fits[i].brief_in:
@@ -462,32 +469,51 @@ def _slope_fit(fit: JointFit, pieces, level: float, lag_extra: int) -> None:
     fit.samples, fit.stretches = n_obs, len(pieces)
 
 
-def holding_bound(time: np.ndarray, momentum: np.ndarray, settings: FitSettings) -> float:
+def holding_line(time: np.ndarray, momentum: np.ndarray, lag: int
+                 ) -> Optional[Tuple[float, float, int]]:
     """
-    Return a one-sided lower bound on a held joint's slip torque from its momentum line.
+    Return a held joint's momentum slope over a whole held span, its error and its dof.
 
-    The momentum changes at the holding torque; over each window of ``bound_window`` (half
-    overlapping) its least-squares slope less the one-sided t quantile times its standard
-    error bounds the largest holding torque, which the slip torque is at least. The largest
-    over the windows, and 0 when none is clear of its noise.
+    The least-squares slope through samples ``(t_k, P_k)`` is a weighted mean of the
+    difference quotients ``(P_k+1 - P_k) / (t_k+1 - t_k)`` with weights that are all >= 0 and
+    sum to 1, and each quotient is the mean holding torque between the two samples. So the
+    slope's magnitude is at most the largest holding torque while the joint is held, which is
+    at most its slip torque, however the holding torque varies. The standard error is
+    Newey-West's (Bartlett weights, ``lag``); a holding torque that varies only adds to the
+    residuals, and so to the error. None with fewer than 6 samples.
+
+    :param time: samples of the span [s] (gaps allowed: the joint is held across them)
+    :param momentum: the joint's ``P`` at them [N m s]
+    :param lag: Newey-West lag [samples]
     """
-    best = 0.0
-    if time.size < 4:
-        return best
-    start = float(time[0])
-    while start < time[-1]:
-        sel = (time >= start) & (time < start + settings.bound_window)
-        start += settings.bound_window / 2.0
-        if np.count_nonzero(sel) < 6:
-            continue
-        t, p = time[sel] - time[sel].mean(), momentum[sel] - momentum[sel].mean()
-        sxx = float(t @ t)
-        slope = float(t @ p) / sxx
-        res = p - slope * t
-        se = math.sqrt(float(res @ res) / (t.size - 2) / sxx)
-        q = t_quantile(0.5 + settings.confidence / 2.0, t.size - 2)
-        best = max(best, abs(slope) - q * se)
-    return best
+    if time.size < 6:
+        return None
+    t = time - time.mean()
+    p = momentum - momentum.mean()
+    sxx = float(t @ t)
+    slope = float(t @ p) / sxx
+    u = t * (p - slope * t)
+    meat = float(u @ u)
+    for ell in range(1, min(lag, u.size - 1) + 1):
+        meat += 2.0 * (1.0 - ell / (lag + 1.0)) * float(u[ell:] @ u[:-ell])
+    dof = t.size - 2
+    se = math.sqrt(max(meat, 0.0) * t.size / dof) / sxx
+    return abs(slope), se, dof
+
+
+def holding_bound(lines: Sequence[Tuple[float, float, int]], settings: FitSettings) -> float:
+    """
+    Return a one-sided lower bound on a held joint's slip torque from its held stops' lines.
+
+    Each :func:`holding_line` gives ``|slope| - q se``; the bound is the largest of them, with
+    ``q`` the t quantile at ``1 - (1 - confidence) / (2 K)`` for ``K`` lines (Bonferroni over
+    the stops), so that the largest is below the slip torque at one-sided
+    ``(1 + confidence) / 2``. 0 when none is clear of its noise.
+    """
+    if not lines:
+        return 0.0
+    alpha = (1.0 - settings.confidence) / 2.0 / len(lines)
+    return max(0.0, max(slope - t_quantile(1.0 - alpha, dof) * se for slope, se, dof in lines))
 
 
 def simulate_rates(chain: FloatingChain, bodies: Bodies, torques: Sequence[float],
