@@ -265,6 +265,18 @@ def test_a_bag_given_twice_is_counted_once(tmp_path):
     assert report['stops'][0]['record'] == os.path.normpath(stop_1)
 
 
+@pytest.mark.parametrize('option', ['--out', '--plot'])
+def test_an_output_into_a_missing_directory_exits_2(tmp_path, capsys, option):
+    paths = {'--out': str(tmp_path / 'brakes.yaml'), '--plot': str(tmp_path / 'fit.png')}
+    paths[option] = str(tmp_path / 'missing' / 'x')
+    assert cli.main([os.path.join(BAGS, 'stop_1'), '--out', paths['--out'],
+                     '--plot', paths['--plot']]) == 2
+    err = capsys.readouterr().err
+    assert err == (f'rms_brake_fit: {option} {paths[option]}: the directory '
+                   f'{tmp_path / "missing"} does not exist\n')
+    assert sorted(os.listdir(tmp_path)) == []
+
+
 def test_cli_exit_code_as_a_process(tmp_path):
     done = subprocess.run([sys.executable, '-m', 'rms_rate_governor.tools.brake_fit',
                            str(tmp_path / 'nothing'), '--out', str(tmp_path / 'o.yaml')],

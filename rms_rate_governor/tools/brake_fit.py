@@ -340,6 +340,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         print('rms_brake_fit: --confidence must be in [0.5, 1) and --rest-rate > 0',
               file=sys.stderr)
         return 2
+    for option, path in (('--out', args.out), ('--plot', args.plot)):
+        # checked before the fit, which takes seconds, so nothing is lost on a typo
+        folder = os.path.dirname(os.path.abspath(path)) if path else None
+        if folder is not None and not os.path.isdir(folder):
+            print(f'rms_brake_fit: {option} {path}: the directory {folder} does not exist',
+                  file=sys.stderr)
+            return 2
     settings = FitSettings(rest_rate=args.rest_rate, confidence=args.confidence)
     try:
         report = run_fit(args.bags, args.config, settings, args.topic)
@@ -362,11 +369,15 @@ def main(argv: Optional[List[str]] = None) -> int:
                 f'tolerances cover the {100 * settings.confidence:g} % simultaneous intervals '
                 "(Bonferroni), and at least the config's"]
     comments += [f'note: {w}' for w in report['warnings']]
-    with open(args.out, 'w', encoding='utf-8') as stream:
-        stream.write(params_yaml(report['brake_torques'], report['brake_torque_tolerance'],
-                                 comments))
-    if args.plot:
-        plot_fit(report, args.plot)
+    try:
+        with open(args.out, 'w', encoding='utf-8') as stream:
+            stream.write(params_yaml(report['brake_torques'], report['brake_torque_tolerance'],
+                                     comments))
+        if args.plot:
+            plot_fit(report, args.plot)
+    except OSError as err:
+        print(f'rms_brake_fit: cannot write: {err}', file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(_public(report), indent=2))
     else:
