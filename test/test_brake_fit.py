@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -11,7 +12,7 @@ import pytest
 from rms_rate_governor.bags.generate import twist_stamped
 from rms_rate_governor.bags.rosbag import BagWriter, deserialize, read_bag
 from rms_rate_governor.core.brake_fit import BrakeFit, find_stops, JointRecord, \
-    rates_from_positions, t_quantile
+    rates_from_positions, simulate_rates, t_quantile
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.tools import brake_fit as cli
 from rms_rate_governor.tools import brake_tests
@@ -88,6 +89,8 @@ def test_fit_recovers_every_torque_within_3_percent(bundled):
     assert np.all((interval[:, 0] <= TRUE) & (TRUE <= interval[:, 1])), (interval, TRUE)
     # every joint slipped in a stop, as the bags were chosen
     assert all(j['slipped_in'] for j in bundled['joints'])
+    # simultaneous: each of the six intervals at 1 - 0.01 / 6 (Bonferroni), so all hold at 99 %
+    assert all(abs(j['level'] - (1.0 - 0.01 / 6)) < 1e-12 for j in bundled['joints'])
     # the tolerance written covers the interval about the torque written
     written = np.array(bundled['brake_torques'])
     tol = np.array(bundled['brake_torque_tolerance'])
@@ -96,6 +99,23 @@ def test_fit_recovers_every_torque_within_3_percent(bundled):
     # the model braked with the fitted torques follows the measured rates to their noise
     for stop in bundled['stops']:
         assert stop['rate_rms_residual_rad_s'] < 3 * brake_tests.RATE_NOISE
+
+
+def test_the_tolerance_written_is_never_below_the_configs(tmp_path, bundled):
+    # a config that declares 5 % on shoulder_yaw (wider than its fit) and 0.05 % on
+    # elbow_pitch (narrower): the first is kept, the second replaced by the fit's
+    with open(CONFIG_32K, encoding='utf-8') as stream:
+        doc = yaml.safe_load(stream)
+    declared = [0.05, 0.0, 0.0005, 0.0, 0.0, 0.0]
+    doc['rate_governor']['ros__parameters']['brake_torque_tolerance'] = declared
+    config = tmp_path / 'declared.yaml'
+    config.write_text(yaml.safe_dump(doc))
+    report = cli.run_fit([BAGS], str(config), SETTINGS)
+    fitted = np.array(bundled['brake_torque_tolerance'])
+    written = np.array(report['brake_torque_tolerance'])
+    assert fitted[0] < 0.05 and fitted[2] > 0.0005
+    np.testing.assert_array_equal(written, np.maximum(fitted, declared))
+    assert written[0] == 0.05 and written[2] == fitted[2]
 
 
 def test_cli_writes_a_params_file_the_governor_takes(tmp_path):
@@ -167,6 +187,30 @@ def test_a_joint_that_never_slips_gets_a_lower_bound_only(tmp_path, capsys):
     assert out.read_text().count('never slipped') == 4
 
 
+@pytest.mark.parametrize('case', ['negative', 'reaches_zero', 'zero', 'too_wide'])
+def test_a_fit_too_uncertain_writes_nothing_and_exits_2(tmp_path, capsys, monkeypatch, case):
+    # the real fit of stop_1, with wrist_yaw's numbers replaced by ones noise could give
+    real = cli.BrakeFit.fit
+    numbers = {'negative': (-5.0, -20.0, 10.0), 'reaches_zero': (30.0, -1.0, 61.0),
+               'zero': (0.0, -3.0, 3.0), 'too_wide': (100.0, 4.0, 196.0)}[case]
+
+    def fit(self, stops, settings):
+        fits = real(self, stops, settings)
+        fits[4].torque, fits[4].low, fits[4].high = numbers
+        return fits
+
+    monkeypatch.setattr(cli.BrakeFit, 'fit', fit)
+    out = tmp_path / 'brakes.yaml'
+    assert cli.main([os.path.join(BAGS, 'stop_1'), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    expected = 'above the largest brake_torque_tolerance (0.9)' if case == 'too_wide' else \
+        'is not clear of zero: too uncertain to write'
+    assert 'rms_brake_fit: wrist_yaw: the ' in err and expected in err, err
+    assert 'brakes.yaml not written' in err and not out.exists()
+    # the bound is the contract's
+    assert cli.TOLERANCE_SPEC.upper == 0.9
+
+
 def _write_joint_bag(path, names, positions, velocities=None, period=0.04):
     from rms_rate_governor.bags.generate import joint_state, JOINT_STATE, T0_NS
     with BagWriter(str(path)) as bag:
@@ -204,6 +248,33 @@ def test_malformed_input_exits_2_with_a_reason(tmp_path, capsys, case):
     err = capsys.readouterr().err
     assert err.startswith('rms_brake_fit: ') and expected in err, err
     assert not (tmp_path / 'out.yaml').exists()
+
+
+def test_a_bag_given_twice_is_counted_once(tmp_path):
+    stop_1 = os.path.join(BAGS, 'stop_1')
+    (tmp_path / 'link').symlink_to(BAGS)
+    twice = [BAGS, stop_1, stop_1 + os.sep, str(tmp_path / 'link' / 'stop_2')]
+    assert cli.bag_paths(twice) == cli.bag_paths([BAGS])
+    report = cli.run_fit(twice, None, SETTINGS)
+    assert len(report['stops']) == 6
+    # two bags of one name in different directories are two bags, labelled apart
+    for side in ('a', 'b'):
+        shutil.copytree(stop_1, tmp_path / side / 'stop_1')
+    named = cli.bag_paths([str(tmp_path / 'a'), str(tmp_path / 'b')])
+    assert named == [str(tmp_path / 'a' / 'stop_1'), str(tmp_path / 'b' / 'stop_1')]
+    assert report['stops'][0]['record'] == os.path.normpath(stop_1)
+
+
+@pytest.mark.parametrize('option', ['--out', '--plot'])
+def test_an_output_into_a_missing_directory_exits_2(tmp_path, capsys, option):
+    paths = {'--out': str(tmp_path / 'brakes.yaml'), '--plot': str(tmp_path / 'fit.png')}
+    paths[option] = str(tmp_path / 'missing' / 'x')
+    assert cli.main([os.path.join(BAGS, 'stop_1'), '--out', paths['--out'],
+                     '--plot', paths['--plot']]) == 2
+    err = capsys.readouterr().err
+    assert err == (f'rms_brake_fit: {option} {paths[option]}: the directory '
+                   f'{tmp_path / "missing"} does not exist\n')
+    assert sorted(os.listdir(tmp_path)) == []
 
 
 def test_cli_exit_code_as_a_process(tmp_path):
@@ -256,6 +327,75 @@ def test_momentum_line_and_helpers_by_hand():
     fit = BrakeFit(chain, bodies).fit(stops)
     assert fit[5].status == 'fitted' and abs(fit[5].torque / torque - 1.0) < 5e-3
     assert all(f.status == 'lower_bound' for f in fit[:5])
+
+
+def test_a_joint_that_slips_briefly_is_neither_fitted_nor_held(tmp_path, capsys):
+    # wrist_roll slips 1.3 s; wrist_yaw stops 0.3 s after the onset, inside the 0.4 s margin
+    # before the first fitted sample: it slipped, so it was not held and bounds nothing
+    names = list(TRUTH['joint_names'])
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    time = np.arange(0, 3.0, 0.04)
+    rate = np.zeros((time.size, 6))
+    rate[:, 5] = np.maximum(0.002 - 0.0015 * np.maximum(time - 0.5, 0.0), 0.0)
+    rate[:, 4] = np.maximum(0.0005 - 0.0005 / 0.3 * np.maximum(time - 0.5, 0.0), 0.0)
+    position = q0 + np.cumsum(rate, axis=0) * 0.04
+    _write_joint_bag(tmp_path / 'brief', names, position, rate)
+    out = tmp_path / 'brakes.yaml'
+    assert cli.main([str(tmp_path / 'brief'), '--out', str(out), '--json']) == 0
+    captured = capsys.readouterr()
+    joints = json.loads(captured.out)['joints']
+    assert [j['status'] for j in joints] == ['lower_bound'] * 4 + ['slipped_briefly', 'fitted']
+    label = os.path.join(str(tmp_path), 'brief') + ':0'
+    assert joints[4]['slipped_briefly_in'] == [label] and joints[4]['held_in'] == []
+    assert joints[4]['lower_bound'] is None and 'torque' not in joints[4]
+    assert 'wrist_yaw slipped too briefly to fit' in captured.err
+    assert 'no lower bound' in captured.err
+    assert load_yaml_parameters(str(out))['brake_torques'][4] == NOMINAL[4]
+
+
+def _chain():
+    from rms_rate_governor.core.braked_stop import FloatingChain
+    from rms_rate_governor.core.governor import urdf_text
+    from rms_rate_governor.core.model import ArmModel
+    cfg = build_config(load_yaml_parameters(CONFIG_32K))
+    urdf = urdf_text(cfg)
+    chain = FloatingChain(urdf, ArmModel(urdf, cfg.joint_names, cfg.base_frame,
+                                         cfg.tool_frame, cfg.command_frame))
+    return chain, chain.bodies(cfg.base, cfg.payload)
+
+
+def test_the_held_bound_is_below_the_exact_holding_torque_with_positions_only():
+    # stop_1 on the estimator's own chain with the true brakes (2 ms steps): shoulder_yaw
+    # slips and drags wrist_yaw loose, the other four are held; their exact holding torques
+    # come from the simulation (H qdd + c, steps without a stick or a breakaway)
+    chain, bodies = _chain()
+    q0 = np.radians([-90.0, 90.0, -71.0, 0.0, 0.0, 0.0])
+    qdot0 = np.radians([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    step = 2e-3
+    grid = np.arange(0.0, 14.0, step)
+    rate = simulate_rates(chain, bodies, TRUE, q0, qdot0, grid, step)
+    position = q0 + np.vstack((np.zeros(6), step * np.cumsum(rate[1:], axis=0)))
+    moving = rate != 0.0
+    assert not moving[-100:].any()
+    exact = np.zeros(6)
+    for k in range(grid.size - 1):
+        if np.any(moving[k] != moving[k + 1]) or not np.any(moving[k]):
+            continue
+        h, c = chain.dynamics(bodies, position[k], rate[k])
+        torque = h @ ((rate[k + 1] - rate[k]) / step) + c
+        exact = np.maximum(exact, np.where(moving[k], 0.0, np.abs(torque)))
+    # measured at 25 Hz by 16-bit encoders, positions only
+    pick = slice(0, None, 20)
+    measured = np.round(position[pick] / brake_tests.ENCODER_STEP) * brake_tests.ENCODER_STEP
+    stops = find_stops(JointRecord(grid[pick], measured, None, 'model'))
+    fits = BrakeFit(chain, bodies).fit(stops)
+    held = [1, 2, 3, 5]
+    assert [fits[k].status for k in held] == ['lower_bound'] * 4
+    assert not moving[:, held].any()
+    for k in held:
+        assert 0.0 <= fits[k].lower_bound <= exact[k], (k, fits[k].lower_bound, exact[k])
+    # and it bounds something: elbow_pitch and wrist_roll are loaded clear of the noise
+    assert fits[2].lower_bound > 5.0 and fits[5].lower_bound > 10.0
 
 
 def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):
