@@ -4,6 +4,11 @@ rms_brake_sim on Dask: serial = two workers, resumable by interruption, --only, 
 One small campaign, ``random --n 8 --seed 3 --no-true-max`` (runs of 0.2 to 0.7 s), made
 once in this process as the reference; every other way of making it must give the same runs,
 bit for bit (JSON floats round-trip exactly), but for the ``seconds`` each run took.
+
+Nothing here assumes how fast a run, a worker or this process is (the tests run on a busy
+machine): the workers' counters are compared before and after, the interruptions wait for lines
+in the file (with a campaign long enough that one cannot finish while the signal is on its
+way), and every wait that ends on a deadline fails with what it waited for.
 """
 
 import contextlib
@@ -45,6 +50,24 @@ def lines(path):
         return [json.loads(line) for line in stream]
 
 
+def complete_lines(path):
+    """Return how many complete lines ``path`` has (a line being written is not counted)."""
+    if not os.path.exists(path):
+        return 0
+    with open(path, 'rb') as stream:
+        return stream.read().count(b'\n')
+
+
+def zero_stats():
+    return {'runs': 0, 'sim_builds': 0, 'governor_builds': 0, 'sim_configurations': 0}
+
+
+def stats_diff(before, after):
+    """Return what each worker built and ran between two ``cache_stats`` snapshots."""
+    return {w: {k: after[w][k] - before.get(w, zero_stats())[k] for k in zero_stats()}
+            for w in after}
+
+
 def by_index(runs):
     """Return the runs by index without the time each took (the one field that may differ)."""
     return {r['index']: {k: v for k, v in r.items() if k != 'seconds'} for r in runs}
@@ -78,6 +101,8 @@ def cluster():
 def test_two_dask_workers_give_the_serial_results(reference, cluster, tmp_path):
     local, client = cluster
     path = str(tmp_path / 'runs.jsonl')
+    # the module's cluster may have run other tests' runs first
+    before = client.run(cache_stats)
     code, out, _ = run_main(CAMPAIGN + ['--scheduler', local.scheduler_address, '--results',
                                         path, '--json'])
     assert code == 0
@@ -87,7 +112,7 @@ def test_two_dask_workers_give_the_serial_results(reference, cluster, tmp_path):
     assert same_summary(doc['summary'], reference['doc']['summary'])
     engine = doc['summary']['engine']
     assert engine['workers'] == 2 and engine['ran'] == N
-    stats = engine['worker_stats'].values()
+    stats = stats_diff(before, engine['worker_stats']).values()
     # every random run has its own payload, so its own simulator: built once, where it ran
     assert sum(s['runs'] for s in stats) == N
     assert all(s['sim_builds'] == s['runs'] == s['sim_configurations'] for s in stats)
@@ -102,13 +127,10 @@ def test_each_worker_builds_a_configurations_simulator_once(cluster, tmp_path):
     code, out, _ = run_main(only + ['--scheduler', local.scheduler_address])
     assert code == 0
     doc = json.loads(out)
-    after = doc['summary']['engine']['worker_stats']
-    ran = {w: after[w]['runs'] - before[w]['runs'] for w in after}
-    built = {w: after[w]['sim_builds'] - before[w]['sim_builds'] for w in after}
-    governors = {w: after[w]['governor_builds'] - before[w]['governor_builds'] for w in after}
-    assert sum(ran.values()) == 6
-    for worker in after:
-        assert built[worker] == governors[worker] == (1 if ran[worker] else 0)
+    diff = stats_diff(before, doc['summary']['engine']['worker_stats'])
+    assert sum(d['runs'] for d in diff.values()) == 6
+    for d in diff.values():
+        assert d['sim_builds'] == d['governor_builds'] == (1 if d['runs'] else 0)
     code, out, _ = run_main(only + ['--jobs', '1'])
     serial = json.loads(out)
     assert by_index(doc['runs']) == by_index(serial['runs'])
@@ -130,26 +152,64 @@ def descendants(pid):
         return []
 
 
+# The interrupted campaign: long enough that it cannot finish between the poll that sees the
+# lines awaited and the signal's arrival, however slow this process is next to the workers
+# (they finish their runs in pairs, 0.2 to 0.7 s each when idle, and queue a few more).
+LONG = ['random', '--n', '24', '--seed', '3', '--no-true-max']
+N_LONG = 24
+# how long to wait for the lines before the signal, and for the command after it; generous,
+# for a loaded machine, and ended by a clear failure rather than a signal sent regardless
+WAIT_S = 600
+
+
+def first_runs(runs):
+    """Return the runs of index below ``N`` without the fields of the campaign's identity."""
+    return {k: {f: v for f, v in r.items() if f not in ('campaign', 'campaign_args')}
+            for k, r in runs.items() if k < N}
+
+
+def stop_group(process):
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.communicate()
+
+
 def interrupt(path, more, sig, group):
-    """Start the CLI on 2 local workers, send ``sig`` once ``more`` new lines are in ``path``."""
-    start = len(lines(path)) if os.path.exists(path) else 0
-    process = subprocess.Popen([venv_executable('rms_brake_sim')] + CAMPAIGN +
+    """
+    Start the CLI (``LONG``) on 2 local workers, send ``sig`` once ``more`` new lines are in.
+
+    :returns: (exit code, stderr)
+    """
+    start = complete_lines(path)
+    process = subprocess.Popen([venv_executable('rms_brake_sim')] + LONG +
                                ['--jobs', '2', '--results', path], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     seen = set()
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
+    deadline = time.monotonic() + WAIT_S
+    while complete_lines(path) < start + more:
         seen.update(descendants(process.pid))
-        if os.path.exists(path) and len(lines(path)) >= start + more:
-            break
+        if process.poll() is not None:
+            _, err = process.communicate()
+            pytest.fail(f'the campaign exited ({process.returncode}) with '
+                        f'{complete_lines(path) - start} new lines, before the {more} awaited '
+                        f'to interrupt it: {err}')
+        if time.monotonic() > deadline:
+            stop_group(process)
+            pytest.fail(f'no {more} new lines in {path} after {WAIT_S} s (only '
+                        f'{complete_lines(path) - start}); the campaign was killed, not '
+                        'interrupted')
         time.sleep(0.02)
     if group:
         os.killpg(process.pid, sig)  # as a terminal's Ctrl-C: the workers get it too
     else:
         process.send_signal(sig)
-    _, err = process.communicate(timeout=60)
+    try:
+        _, err = process.communicate(timeout=WAIT_S)
+    except subprocess.TimeoutExpired:
+        stop_group(process)
+        pytest.fail(f'the campaign did not exit within {WAIT_S} s of the signal {sig!r}')
     # the workers (and multiprocessing's resource tracker) exit with the campaign
-    gone, alive = psutil.wait_procs(list(seen), timeout=15)
+    gone, alive = psutil.wait_procs(list(seen), timeout=WAIT_S)
     assert not alive, [p.cmdline() for p in alive]
     assert len(seen) >= 2  # the two worker processes at least
     return process.returncode, err
@@ -160,24 +220,25 @@ def test_an_interrupted_campaign_resumes_with_only_the_missing_runs(reference, t
     code, err = interrupt(path, 2, signal.SIGTERM, group=False)
     assert code == 143 and 'interrupted' in err and 'the same command resumes' in err, err
     first = lines(path)
-    assert 2 <= len(first) < N, 'the campaign ended before it was interrupted'
+    assert 2 <= len(first) < N_LONG, 'the campaign ended before it was interrupted'
     code, err = interrupt(path, 1, signal.SIGINT, group=True)
-    assert code == 130 and f'{len(first)} of {N} runs already in' in err, err
+    assert code == 130 and f'{len(first)} of {N_LONG} runs already in' in err, err
     # the workers ignore the terminal's SIGINT and leave the shutdown to the command
     assert 'Traceback' not in err and 'KeyboardInterrupt' not in err
     second = lines(path)
-    assert second[:len(first)] == first and len(first) < len(second) < N
-    out = subprocess.run([venv_executable('rms_brake_sim')] + CAMPAIGN +
+    assert second[:len(first)] == first and len(first) < len(second) < N_LONG
+    out = subprocess.run([venv_executable('rms_brake_sim')] + LONG +
                          ['--jobs', '2', '--results', path, '--json'], capture_output=True,
-                         text=True, timeout=300, check=True)
+                         text=True, timeout=WAIT_S, check=True)
     doc = json.loads(out.stdout)
     final = lines(path)
     assert final[:len(second)] == second
     # only the missing runs were made: each run is in the file once
-    assert doc['summary']['engine']['ran'] == N - len(second)
-    assert sorted(r['index'] for r in final) == list(range(N))
-    assert by_index(final) == reference['runs']
-    assert same_summary(doc['summary'], reference['doc']['summary'])
+    assert doc['summary']['engine']['ran'] == N_LONG - len(second)
+    assert sorted(r['index'] for r in final) == list(range(N_LONG))
+    # the first N runs are the reference campaign's (the same draws; another identity)
+    assert first_runs(by_index(final)) == first_runs(reference['runs'])
+    assert doc['summary']['n'] == N_LONG and len(doc['runs']) == N_LONG
 
 
 def test_a_cut_off_last_line_is_made_again(reference, tmp_path):
