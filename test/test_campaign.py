@@ -273,6 +273,41 @@ def test_another_campaigns_file_is_refused(reference, tmp_path):
     assert code == 2 and '--only: no run random-8' in err
 
 
+def test_a_campaign_of_another_version_or_other_inputs_is_refused(reference, tmp_path,
+                                                                  monkeypatch):
+    from rms_rate_governor.core import resources
+    from rms_rate_governor.sim import campaign
+    path = str(tmp_path / 'runs.jsonl')
+    shutil.copy(reference['path'], path)
+    # a copy of the data elsewhere, contents unchanged: the same campaign (nothing to make)
+    share = tmp_path / 'share'
+    for folder in ('config', 'urdf'):
+        shutil.copytree(resources.data_path(folder), share / folder)
+    monkeypatch.setattr(resources, 'share_dir', lambda: str(share))
+    code, out, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', path])
+    assert code == 0 and f'no run to make, {N} read from' in out, err
+    for change in ('version', 'config', 'urdf'):
+        saved = {f: (share / f).read_bytes() for f in ('config/srms_32k.yaml', 'urdf/srms.urdf')}
+        with monkeypatch.context() as local:
+            if change == 'version':
+                local.setattr(campaign, 'package_version', lambda: '0.0.0+changed')
+            elif change == 'config':
+                with open(share / 'config' / 'srms_32k.yaml', 'a') as stream:
+                    stream.write('# a comment changes the contents\n')
+            else:
+                with open(share / 'urdf' / 'srms.urdf', 'a') as stream:
+                    stream.write('<!-- a comment changes the contents -->\n')
+            try:
+                code, out, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', path])
+            finally:
+                for f, data in saved.items():
+                    (share / f).write_bytes(data)
+        differ = 'version' if change == 'version' else 'inputs'
+        assert code == 2 and out == '', (change, err)
+        assert 'holds runs of another campaign' in err and f'they differ in {differ}.' in err, err
+    assert by_index(lines(path)) == reference['runs']
+
+
 def test_only_reruns_one_run_alone_with_the_campaigns_numbers(reference):
     # the command printed beside a worst run reproduces it
     worst = reference['doc']['summary']['worst']

@@ -24,6 +24,8 @@ Layer: sim (the MuJoCo simulator; uses the core).
 
 import argparse
 from collections import Counter
+import functools
+import hashlib
 from importlib import metadata
 import json
 import math
@@ -543,13 +545,50 @@ IDENTITY_OPTIONS = (('estimator', '--estimator'), ('brake_delay', '--brake-delay
                     ('timestep', '--timestep'))
 
 
+def inputs_digest(command: str) -> str:
+    """
+    Return a hash of the contents of the config files and URDFs a campaign's runs use.
+
+    The paper's matrix uses the three payloads' configs, ``random`` the 32K one (its payloads
+    drawn); each with the URDF it names. Contents, not paths: a copy elsewhere is the same.
+
+    :param command: ``paper-matrix`` or ``random``
+    :returns: the first 16 hex digits of the SHA-256 of the files' contents
+    """
+    digest = hashlib.sha256()
+    for payload in PAYLOADS if command == 'paper-matrix' else ('32k',):
+        with open(data_path('config', f'srms_{payload}.yaml'), 'rb') as stream:
+            config = stream.read()
+        urdf = urdf_text(build_config(_payload_config(payload))).encode()
+        for part in (payload.encode(), config, urdf):
+            digest.update(len(part).to_bytes(8, 'little') + part)
+    return digest.hexdigest()[:16]
+
+
+def worker_identity(command: str) -> List[str]:
+    """
+    Return the version and the inputs' hash here (a Dask worker's must equal the campaign's).
+
+    A worker reads the URDF from its own installation, so its inputs are checked too.
+    """
+    return [package_version(), inputs_digest(command)]
+
+
 def campaign_identity(args: argparse.Namespace) -> Dict[str, object]:
-    """Return the arguments of a parsed command line that determine its campaign's results."""
+    """
+    Return what determines a parsed command line's campaign results.
+
+    The arguments (its command, seed, ``--no-true-max``, ``n``, ``IDENTITY_OPTIONS``), the
+    installed package's version and the hash of the config and URDF contents the runs use
+    (``inputs_digest``): a campaign resumed after a change of code or data is another campaign.
+    """
     identity = {'command': args.command, 'seed': args.seed, 'true_max': not args.no_true_max}
     if args.command == 'random':
         identity['n'] = args.n
     for name, _ in IDENTITY_OPTIONS:
         identity[name] = getattr(args, name)
+    identity['version'] = package_version()
+    identity['inputs'] = inputs_digest(args.command)
     return identity
 
 
@@ -717,7 +756,7 @@ def _campaign(args: argparse.Namespace) -> int:
         campaign = campaign_id(identity)
         store = ResultsFile(args.results, identity, names) if args.results else None
         runs = store.load() if store else {}
-    except (ParameterError, ValueError, CampaignError) as err:
+    except (ParameterError, ValueError, CampaignError, OSError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
         return 2
     todo = [(k, cases[k]) for k in selected if k not in runs]
@@ -738,7 +777,8 @@ def _campaign(args: argparse.Namespace) -> int:
     show = args.progress if args.progress is not None else talk and sys.stderr.isatty()
     try:
         engine = execute(todo, run_case, keep, jobs, args.scheduler, show,
-                         worker_check=package_version, worker_stats=cache_stats,
+                         worker_check=functools.partial(worker_identity, args.command),
+                         worker_stats=cache_stats,
                          tag=f'rms-brake-sim-{campaign}-{os.getpid()}-{time.time_ns()}')
         if store:
             # the summary is the file's

@@ -99,10 +99,14 @@ class ResultsFile:
         if run['campaign'] != self.campaign:
             theirs = json.dumps(run.get('campaign_args'), sort_keys=True)
             ours = json.dumps(self.identity, sort_keys=True)
+            other = run.get('campaign_args')
+            differ = sorted(k for k in set(self.identity) | set(other or {})
+                            if not isinstance(other, dict) or other.get(k) != self.identity.get(k))
             raise CampaignError(
                 f'{self.path} holds runs of another campaign ({run["campaign"]}: {theirs}); '
-                f'this command is campaign {self.campaign} ({ours}). Give another --results '
-                "file, or the same arguments as the file's")
+                f'this command is campaign {self.campaign} ({ours}); they differ in '
+                f'{", ".join(differ) or "their hash"}. Give another --results file, or the '
+                "same arguments, package version and inputs (config and URDF) as the file's")
         index = run['index']
         if not isinstance(index, int) or not 0 <= index < len(self.names) or \
                 run.get('run') != self.names[index]:
