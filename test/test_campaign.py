@@ -308,6 +308,37 @@ def test_a_campaign_of_another_version_or_other_inputs_is_refused(reference, tmp
     assert by_index(lines(path)) == reference['runs']
 
 
+def test_a_results_file_in_use_is_refused(reference, tmp_path, monkeypatch):
+    from rms_rate_governor.sim import campaign
+    path = str(tmp_path / 'runs.jsonl')
+    shutil.copy(reference['path'], path)
+    with open(path, 'a') as held:
+        # another campaign on the file (flock: another open file, even in this process)
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        code, out, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', path])
+        assert code == 2 and out == '' and f'{path} is in use: another rms_brake_sim' in err
+    assert by_index(lines(path)) == reference['runs']
+    # and a campaign holds the lock while it makes its runs
+    probes = []
+    fresh = str(tmp_path / 'fresh.jsonl')
+
+    def probing(case):
+        with open(fresh) as other:
+            try:
+                fcntl.flock(other.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                probes.append('free')
+            except BlockingIOError:
+                probes.append('held')
+        return run_case(case)
+    run_case = campaign.run_case
+    monkeypatch.setattr(campaign, 'run_case', probing)
+    code, _, err = run_main(CAMPAIGN + ['--jobs', '1', '--results', fresh, '--only',
+                                        'random-1,random-2'])
+    assert code == 0 and probes == ['held', 'held'], (probes, err)
+    with open(fresh) as after:
+        fcntl.flock(after.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # released at the end
+
+
 def test_only_reruns_one_run_alone_with_the_campaigns_numbers(reference):
     # the command printed beside a worst run reproduces it
     worst = reference['doc']['summary']['worst']

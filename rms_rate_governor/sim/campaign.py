@@ -24,6 +24,7 @@ Layer: sim (the MuJoCo simulator; uses the core).
 
 import argparse
 from collections import Counter
+import contextlib
 import functools
 import hashlib
 from importlib import metadata
@@ -742,6 +743,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
+    # the results file's lock, held from before its runs are read to after the last is written
+    with contextlib.ExitStack() as hold:
+        return _locked_campaign(args, hold)
+
+
+def _locked_campaign(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     started = time.perf_counter()
     jobs = _cores() if args.jobs is None else args.jobs
     try:
@@ -755,6 +762,8 @@ def _campaign(args: argparse.Namespace) -> int:
         identity = campaign_identity(args)
         campaign = campaign_id(identity)
         store = ResultsFile(args.results, identity, names) if args.results else None
+        if store:
+            hold.enter_context(store.locked())
         runs = store.load() if store else {}
     except (ParameterError, ValueError, CampaignError, OSError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)

@@ -10,12 +10,13 @@ Where a campaign's runs are made and kept: in this process or on Dask, and in a 
 - ``ResultsFile`` keeps one line per finished run with the campaign's identity (a hash of the
   arguments that determine the results). Reopened, it gives the runs already made, ignores a
   last line cut short (a process killed while writing it) and refuses a file of another
-  campaign.
+  campaign; ``locked`` holds an exclusive ``flock`` on it for the whole campaign.
 
 Layer: sim.
 """
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import logging
@@ -63,6 +64,27 @@ class ResultsFile:
         self.campaign = campaign_id(identity)
         self.names = list(names)
         self.dropped_partial = False
+
+    @contextlib.contextmanager
+    def locked(self):
+        """
+        Hold an exclusive lock (``flock``) on the file while the block runs; create it if needed.
+
+        The lock is advisory and taken without waiting: two campaigns never append to one file.
+
+        :raises CampaignError: another process holds the lock
+        """
+        with open(self.path, 'a') as stream:
+            try:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise CampaignError(f'{self.path} is in use: another rms_brake_sim holds its '
+                                    'lock (one campaign at a time per results file; wait for '
+                                    'it or give another --results file)') from None
+            try:
+                yield self
+            finally:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_UN)
 
     def load(self) -> Dict[int, Dict[str, object]]:
         """
