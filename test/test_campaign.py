@@ -339,6 +339,41 @@ def test_a_results_file_in_use_is_refused(reference, tmp_path, monkeypatch):
         fcntl.flock(after.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # released at the end
 
 
+@pytest.mark.parametrize('where', ['in this process', 'on a Dask worker'])
+def test_a_run_that_raises_stops_the_campaign_keeping_the_finished_runs(reference, cluster,
+                                                                        tmp_path, monkeypatch,
+                                                                        where):
+    # run random-5 raises in the real run_case (its options are not SimOptions' fields)
+    from rms_rate_governor.sim import campaign
+    real = campaign.campaign_cases
+
+    def one_broken(args):
+        cases, overrides = real(args)
+        cases[5] = dict(cases[5], options={'no_such_option': 1})
+        return cases, overrides
+    path = str(tmp_path / 'runs.jsonl')
+    engine = ['--jobs', '1'] if where == 'in this process' else \
+        ['--scheduler', cluster[0].scheduler_address]
+    with monkeypatch.context() as local:
+        local.setattr(campaign, 'campaign_cases', one_broken)
+        code, out, err = run_main(CAMPAIGN + engine + ['--results', path])
+    kept = by_index(lines(path))
+    assert code == 2 and out == '', err
+    assert f'run random-5 failed {where}: TypeError(' in err and 'no_such_option' in err, err
+    assert f'the {len(kept)} runs finished are in {path}; the same command makes the others' \
+        in err and 'it alone: rms_brake_sim random --n 8 --seed 3 --no-true-max --only ' \
+        'random-5 --jobs 1' in err, err
+    assert 5 not in kept and kept == {k: reference['runs'][k] for k in kept}
+    if where == 'in this process':
+        assert sorted(kept) == [0, 1, 2, 3, 4]  # in order, up to the run that raised
+    else:
+        assert len(kept) >= 2  # random-5 is submitted once two runs are in
+    # the same command, the run repaired, makes only the others
+    code, out, err = run_main(CAMPAIGN + engine + ['--results', path])
+    assert code == 0 and f'{N - len(kept)} runs made' in out, err
+    assert by_index(lines(path)) == reference['runs']
+
+
 def test_only_reruns_one_run_alone_with_the_campaigns_numbers(reference):
     # the command printed beside a worst run reproduces it
     worst = reference['doc']['summary']['worst']

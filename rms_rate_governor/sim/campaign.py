@@ -41,7 +41,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .brake_sim import BrakeSim, SimOptions
-from .engine import campaign_id, CampaignError, execute, ResultsFile
+from .engine import campaign_id, CampaignError, execute, ResultsFile, RunFailed
 from ..core.governor import build_governor, urdf_text
 from ..core.kernels import damped_pinv
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
@@ -797,6 +797,14 @@ def _locked_campaign(args: argparse.Namespace, hold: contextlib.ExitStack) -> in
             else 'nothing kept (--results FILE.jsonl keeps each run as it finishes)'
         print(f'rms_brake_sim: interrupted, {kept}', file=sys.stderr)
         return 143 if isinstance(stop, Terminated) else 130
+    except RunFailed as err:
+        name = names[err.index]
+        kept = f'the {len(runs)} runs finished are in {args.results}; the same command ' \
+            'makes the others' if store else 'nothing kept (--results FILE.jsonl keeps each ' \
+            'run as it finishes)'
+        print(f'rms_brake_sim: run {name} failed {err.where}: {err.error!r}; {kept}; it alone: '
+              f'{rerun_command(identity, name)}', file=sys.stderr)
+        return 2
     except (ParameterError, ValueError, CampaignError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
         return 2

@@ -34,6 +34,20 @@ class CampaignError(Exception):
     """A results file or a scheduler that the campaign cannot use; the message says why."""
 
 
+class RunFailed(CampaignError):
+    """
+    A run raised: in this process or on a Dask worker.
+
+    :param index: the run's index
+    :param where: ``in this process`` or ``on a Dask worker``
+    :param error: what it raised
+    """
+
+    def __init__(self, index: int, where: str, error: BaseException):
+        super().__init__(f'run {index} failed {where}: {error!r}')
+        self.index, self.where, self.error = index, where, error
+
+
 def campaign_id(identity: Dict[str, object]) -> str:
     """
     Return the campaign's identity hash.
@@ -208,6 +222,8 @@ def execute(tasks: Sequence[Task], function: Callable, on_result: Callable,
         its value here (e.g. the package version)
     :param worker_stats: called on every worker after the runs; its results are returned
     :param tag: the Dask task keys' prefix (unique per campaign)
+    :raises RunFailed: a run raised (the runs after it are not made; those handed to
+        ``on_result`` before stay)
     :returns: ``engine``, ``workers``, ``ran``, ``wall_seconds`` and, on Dask,
         ``worker_stats`` by worker address
     """
@@ -218,7 +234,11 @@ def execute(tasks: Sequence[Task], function: Callable, on_result: Callable,
             info['engine'] = 'none (nothing to run)'
         elif jobs <= 1 and not scheduler:
             for index, case in tasks:
-                on_result(index, function(case))
+                try:
+                    result = function(case)
+                except Exception as err:  # as on Dask: the campaign stops, its file kept
+                    raise RunFailed(index, 'in this process', err) from err
+                on_result(index, result)
                 info['ran'] += 1
                 bar.update()
         else:
@@ -270,7 +290,7 @@ def _run_on_dask(client, tasks: Sequence[Task], function: Callable, on_result: C
         try:
             result = future.result()
         except Exception as err:
-            raise CampaignError(f'run {index} failed on a Dask worker: {err!r}') from err
+            raise RunFailed(index, 'on a Dask worker', err) from err
         future.release()
         submit()
         on_result(index, result)
