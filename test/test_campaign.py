@@ -374,6 +374,40 @@ def test_a_run_that_raises_stops_the_campaign_keeping_the_finished_runs(referenc
     assert by_index(lines(path)) == reference['runs']
 
 
+def test_every_option_is_in_the_identity_or_declared_neutral():
+    from rms_rate_governor.sim import campaign
+    own = {'--seed', '--n', '--no-true-max'}  # campaign_identity's own
+    identity = {option for _, option in campaign.IDENTITY_OPTIONS} | own
+    neutral = set(campaign.NEUTRAL_OPTIONS)
+    assert not identity & neutral
+    top = campaign.parser()
+    commands = next(a for a in top._actions if a.dest == 'command').choices
+    assert set(commands) == {'paper-matrix', 'random'}
+    for command, sub in commands.items():
+        base = campaign.campaign_identity(top.parse_args([command]))
+        options = [a for a in sub._actions if a.option_strings and a.dest != 'help']
+        seen = set()
+        for action in options:
+            option = action.option_strings[0]  # --progress of --progress/--no-progress
+            seen.add(option)
+            assert option in identity | neutral, f'{command} {option}: in no list'
+            # a value other than the default changes the identity exactly when it should
+            if action.nargs == 0:
+                words = [action.option_strings[-1] if action.default else option]
+            elif action.choices:
+                words = [option, next(c for c in action.choices if c != action.default)]
+            elif action.type in (int, float):
+                words = [option, str((action.default or 0) + 2)]
+            else:
+                words = [option, 'other']
+            changed = campaign.campaign_identity(top.parse_args([command] + words))
+            assert (changed != base) == (option in identity), (command, words)
+        if command == 'random':
+            assert seen == identity | neutral
+        else:
+            assert seen == (identity - {'--n'}) | neutral
+
+
 def test_only_reruns_one_run_alone_with_the_campaigns_numbers(reference):
     # the command printed beside a worst run reproduces it
     worst = reference['doc']['summary']['worst']

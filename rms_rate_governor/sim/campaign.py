@@ -546,6 +546,13 @@ IDENTITY_OPTIONS = (('estimator', '--estimator'), ('brake_delay', '--brake-delay
                     ('timestep', '--timestep'))
 
 
+# the options that change how a campaign runs or shows its results, never the results (not in
+# the identity): every option of the parser is in IDENTITY_OPTIONS, in campaign_identity's
+# own (--seed, --n, --no-true-max) or here (test_campaign.py)
+NEUTRAL_OPTIONS = ('--json', '--plot', '--jobs', '--scheduler', '--results', '--only',
+                   '--worst', '--progress')
+
+
 def inputs_digest(command: str) -> str:
     """
     Return a hash of the contents of the config files and URDFs a campaign's runs use.
