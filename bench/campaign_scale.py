@@ -1,7 +1,7 @@
 """
 How ``rms_brake_sim`` campaigns scale on Dask: runs per second, the scheduler's cost, 100,000 runs.
 
-``.venv/bin/python bench/campaign_scale.py`` (about 3 minutes on 2 cores):
+``.venv/bin/python bench/campaign_scale.py`` (about 6 minutes on 2 busy cores):
 
 1. the campaign ``random --n 40 --seed 1 --no-true-max`` (one braked stop per run) and
    ``random --n 10 --seed 1`` (with the true maximum: about ten stops per run, the bisection)
@@ -16,7 +16,8 @@ How ``rms_brake_sim`` campaigns scale on Dask: runs per second, the scheduler's 
    workers, the case list (made before the first run: time, and memory by ``tracemalloc``)
    and the results file. ``--cases-only`` measures only the case list.
 
-Prints the figures and, with ``--out``, writes them as JSON. Never run by the tests.
+Prints the figures and, with ``--out``, writes them as JSON (with the command that wrote
+them). Never run by the tests.
 """
 
 import argparse
@@ -105,8 +106,10 @@ def derive(figures):
         print(f'100,000 runs at the mean run time measured with {workers} '
               f'worker(s): {true:.0f} worker-hours with the true maximum ({true / 2:.0f} h on 2 '
               f'workers, {true / 64:.1f} h on 64), {fast:.0f} without')
+    memory = f'{hundred["case_list_mb"]:.0f} MB' if math.isfinite(hundred['case_list_mb']) \
+        else 'memory not measured in this file'
     print(f'100,000 runs: the case list takes {hundred["case_list_s"]:.0f} s before the first '
-          f'run and {hundred["case_list_mb"]:.0f} MB, the results file about '
+          f'run and {memory}, the results file about '
           f'{hundred["results_file_mb"]:.0f} MB, the scheduler '
           f'{hundred["scheduler_s"]:.0f} s of trivial-task round trips in all')
     print(f'load average (1 min) before {figures["load_before"]:.2f}, after '
@@ -134,7 +137,9 @@ def main(argv=None) -> int:
         with open(args.derive) as stream:
             derive(json.load(stream))
         return 0
-    figures = {'date': time.strftime('%Y-%m-%d %H:%M'), 'cpus': os.cpu_count(),
+    figures = {'command': ' '.join(['bench/campaign_scale.py'] + list(
+                   sys.argv[1:] if argv is None else argv)),
+               'date': time.strftime('%Y-%m-%d %H:%M'), 'cpus': os.cpu_count(),
                'load_before': load()}
     sets = {'no_true_max': [(k, c) for k, c in enumerate(cases(args.n, False))],
             'true_max': [(k, c) for k, c in enumerate(cases(args.n_true_max, True))]}
