@@ -24,6 +24,9 @@ Layer: sim (the MuJoCo simulator; uses the core).
 
 import argparse
 from collections import Counter
+import contextlib
+import functools
+import hashlib
 from importlib import metadata
 import json
 import math
@@ -38,7 +41,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .brake_sim import BrakeSim, SimOptions
-from .engine import campaign_id, CampaignError, execute, ResultsFile
+from .engine import campaign_id, CampaignError, execute, ResultsFile, RunFailed
 from ..core.governor import build_governor, urdf_text
 from ..core.kernels import damped_pinv
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAPER_OLD, PAPER_TRAVEL, PAYLOADS
@@ -545,13 +548,57 @@ IDENTITY_OPTIONS = (('estimator', '--estimator'), ('brake_delay', '--brake-delay
                     ('timestep', '--timestep'))
 
 
+# the options that change how a campaign runs or shows its results, never the results (not in
+# the identity): every option of the parser is in IDENTITY_OPTIONS, in campaign_identity's
+# own (--seed, --n, --no-true-max) or here (test_campaign.py)
+NEUTRAL_OPTIONS = ('--json', '--plot', '--jobs', '--scheduler', '--results', '--only',
+                   '--worst', '--progress')
+
+
+def inputs_digest(command: str) -> str:
+    """
+    Return a hash of the contents of the config files and URDFs a campaign's runs use.
+
+    The paper's matrix uses the three payloads' configs, ``random`` the 32K one (its payloads
+    drawn); each with the URDF it names. Contents, not paths: a copy elsewhere is the same.
+
+    :param command: ``paper-matrix`` or ``random``
+    :returns: the first 16 hex digits of the SHA-256 of the files' contents
+    """
+    digest = hashlib.sha256()
+    for payload in PAYLOADS if command == 'paper-matrix' else ('32k',):
+        with open(data_path('config', f'srms_{payload}.yaml'), 'rb') as stream:
+            config = stream.read()
+        urdf = urdf_text(build_config(_payload_config(payload))).encode()
+        for part in (payload.encode(), config, urdf):
+            digest.update(len(part).to_bytes(8, 'little') + part)
+    return digest.hexdigest()[:16]
+
+
+def worker_identity(command: str) -> List[str]:
+    """
+    Return the version and the inputs' hash here (a Dask worker's must equal the campaign's).
+
+    A worker reads the URDF from its own installation, so its inputs are checked too.
+    """
+    return [package_version(), inputs_digest(command)]
+
+
 def campaign_identity(args: argparse.Namespace) -> Dict[str, object]:
-    """Return the arguments of a parsed command line that determine its campaign's results."""
+    """
+    Return what determines a parsed command line's campaign results.
+
+    The arguments (its command, seed, ``--no-true-max``, ``n``, ``IDENTITY_OPTIONS``), the
+    installed package's version and the hash of the config and URDF contents the runs use
+    (``inputs_digest``): a campaign resumed after a change of code or data is another campaign.
+    """
     identity = {'command': args.command, 'seed': args.seed, 'true_max': not args.no_true_max}
     if args.command == 'random':
         identity['n'] = args.n
     for name, _ in IDENTITY_OPTIONS:
         identity[name] = getattr(args, name)
+    identity['version'] = package_version()
+    identity['inputs'] = inputs_digest(args.command)
     return identity
 
 
@@ -705,6 +752,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
+    # the results file's lock, held from before its runs are read to after the last is written
+    with contextlib.ExitStack() as hold:
+        return _locked_campaign(args, hold)
+
+
+def _locked_campaign(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     started = time.perf_counter()
     jobs = _cores() if args.jobs is None else args.jobs
     try:
@@ -718,8 +771,10 @@ def _campaign(args: argparse.Namespace) -> int:
         identity = campaign_identity(args)
         campaign = campaign_id(identity)
         store = ResultsFile(args.results, identity, names) if args.results else None
+        if store:
+            hold.enter_context(store.locked())
         runs = store.load() if store else {}
-    except (ParameterError, ValueError, CampaignError) as err:
+    except (ParameterError, ValueError, CampaignError, OSError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
         return 2
     todo = [(k, cases[k]) for k in selected if k not in runs]
@@ -740,7 +795,8 @@ def _campaign(args: argparse.Namespace) -> int:
     show = args.progress if args.progress is not None else talk and sys.stderr.isatty()
     try:
         engine = execute(todo, run_case, keep, jobs, args.scheduler, show,
-                         worker_check=package_version, worker_stats=cache_stats,
+                         worker_check=functools.partial(worker_identity, args.command),
+                         worker_stats=cache_stats,
                          tag=f'rms-brake-sim-{campaign}-{os.getpid()}-{time.time_ns()}')
         if store:
             # the summary is the file's
@@ -750,6 +806,14 @@ def _campaign(args: argparse.Namespace) -> int:
             else 'nothing kept (--results FILE.jsonl keeps each run as it finishes)'
         print(f'rms_brake_sim: interrupted, {kept}', file=sys.stderr)
         return 143 if isinstance(stop, Terminated) else 130
+    except RunFailed as err:
+        name = names[err.index]
+        kept = f'the {len(runs)} runs finished are in {args.results}; the same command ' \
+            'makes the others' if store else 'nothing kept (--results FILE.jsonl keeps each ' \
+            'run as it finishes)'
+        print(f'rms_brake_sim: run {name} failed {err.where}: {err.error!r}; {kept}; it alone: '
+              f'{rerun_command(identity, name)}', file=sys.stderr)
+        return 2
     except (ParameterError, ValueError, CampaignError) as err:
         print(f'rms_brake_sim: {err}', file=sys.stderr)
         return 2

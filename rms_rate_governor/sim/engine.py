@@ -10,12 +10,13 @@ Where a campaign's runs are made and kept: in this process or on Dask, and in a 
 - ``ResultsFile`` keeps one line per finished run with the campaign's identity (a hash of the
   arguments that determine the results). Reopened, it gives the runs already made, ignores a
   last line cut short (a process killed while writing it) and refuses a file of another
-  campaign.
+  campaign; ``locked`` holds an exclusive ``flock`` on it for the whole campaign.
 
 Layer: sim.
 """
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import logging
@@ -31,6 +32,20 @@ Task = Tuple[int, Dict[str, object]]
 
 class CampaignError(Exception):
     """A results file or a scheduler that the campaign cannot use; the message says why."""
+
+
+class RunFailed(CampaignError):
+    """
+    A run raised: in this process or on a Dask worker.
+
+    :param index: the run's index
+    :param where: ``in this process`` or ``on a Dask worker``
+    :param error: what it raised
+    """
+
+    def __init__(self, index: int, where: str, error: BaseException):
+        super().__init__(f'run {index} failed {where}: {error!r}')
+        self.index, self.where, self.error = index, where, error
 
 
 def campaign_id(identity: Dict[str, object]) -> str:
@@ -63,6 +78,27 @@ class ResultsFile:
         self.campaign = campaign_id(identity)
         self.names = list(names)
         self.dropped_partial = False
+
+    @contextlib.contextmanager
+    def locked(self):
+        """
+        Hold an exclusive lock (``flock``) on the file while the block runs; create it if needed.
+
+        The lock is advisory and taken without waiting: two campaigns never append to one file.
+
+        :raises CampaignError: another process holds the lock
+        """
+        with open(self.path, 'a') as stream:
+            try:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise CampaignError(f'{self.path} is in use: another rms_brake_sim holds its '
+                                    'lock (one campaign at a time per results file; wait for '
+                                    'it or give another --results file)') from None
+            try:
+                yield self
+            finally:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_UN)
 
     def load(self) -> Dict[int, Dict[str, object]]:
         """
@@ -99,10 +135,14 @@ class ResultsFile:
         if run['campaign'] != self.campaign:
             theirs = json.dumps(run.get('campaign_args'), sort_keys=True)
             ours = json.dumps(self.identity, sort_keys=True)
+            other = run.get('campaign_args')
+            differ = sorted(k for k in set(self.identity) | set(other or {})
+                            if not isinstance(other, dict) or other.get(k) != self.identity.get(k))
             raise CampaignError(
                 f'{self.path} holds runs of another campaign ({run["campaign"]}: {theirs}); '
-                f'this command is campaign {self.campaign} ({ours}). Give another --results '
-                "file, or the same arguments as the file's")
+                f'this command is campaign {self.campaign} ({ours}); they differ in '
+                f'{", ".join(differ) or "their hash"}. Give another --results file, or the '
+                "same arguments, package version and inputs (config and URDF) as the file's")
         index = run['index']
         if not isinstance(index, int) or not 0 <= index < len(self.names) or \
                 run.get('run') != self.names[index]:
@@ -182,6 +222,8 @@ def execute(tasks: Sequence[Task], function: Callable, on_result: Callable,
         its value here (e.g. the package version)
     :param worker_stats: called on every worker after the runs; its results are returned
     :param tag: the Dask task keys' prefix (unique per campaign)
+    :raises RunFailed: a run raised (the runs after it are not made; those handed to
+        ``on_result`` before stay)
     :returns: ``engine``, ``workers``, ``ran``, ``wall_seconds`` and, on Dask,
         ``worker_stats`` by worker address
     """
@@ -192,7 +234,11 @@ def execute(tasks: Sequence[Task], function: Callable, on_result: Callable,
             info['engine'] = 'none (nothing to run)'
         elif jobs <= 1 and not scheduler:
             for index, case in tasks:
-                on_result(index, function(case))
+                try:
+                    result = function(case)
+                except Exception as err:  # as on Dask: the campaign stops, its file kept
+                    raise RunFailed(index, 'in this process', err) from err
+                on_result(index, result)
                 info['ran'] += 1
                 bar.update()
         else:
@@ -244,7 +290,7 @@ def _run_on_dask(client, tasks: Sequence[Task], function: Callable, on_result: C
         try:
             result = future.result()
         except Exception as err:
-            raise CampaignError(f'run {index} failed on a Dask worker: {err!r}') from err
+            raise RunFailed(index, 'on a Dask worker', err) from err
         future.release()
         submit()
         on_result(index, result)
