@@ -723,8 +723,26 @@ class Terminated(BaseException):
     """
 
 
+# the signals that arrived (SIGINT, SIGTERM), in order: the exception a handler raises can land
+# inside library code that takes every exception (Dask's waits), so each finished run checks
+# here too and raises it again
+SIGNALS: List[int] = []
+
+
 def _terminate(signum, frame) -> None:
+    SIGNALS.append(signum)
     raise Terminated()
+
+
+def _interrupt(signum, frame) -> None:
+    SIGNALS.append(signum)
+    raise KeyboardInterrupt()
+
+
+def _raise_pending() -> None:
+    """Raise again the stop of a signal that arrived, if its exception was swallowed."""
+    if SIGNALS:
+        raise Terminated() if SIGNALS[0] == signal.SIGTERM else KeyboardInterrupt()
 
 
 def _selected(only: Optional[Sequence[str]], names: Sequence[str]) -> List[int]:
@@ -743,12 +761,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``rms_brake_sim``; SIGINT and SIGTERM stop it, keeping what ``--results`` holds."""
     args = parser().parse_args(argv)
     handle = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if handle else None
+    SIGNALS.clear()
+    previous = (signal.signal(signal.SIGTERM, _terminate),
+                signal.signal(signal.SIGINT, _interrupt)) if handle else None
     try:
         return _campaign(args)
     finally:
         if handle:
-            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
 
 
 def _campaign(args: argparse.Namespace) -> int:
@@ -786,6 +807,7 @@ def _locked_campaign(args: argparse.Namespace, hold: contextlib.ExitStack) -> in
               file=sys.stderr)
 
     def keep(index: int, result: Dict[str, object]) -> None:
+        _raise_pending()
         line = dict(result, index=index, run=names[index], campaign=campaign,
                     campaign_args=identity)
         if store:
