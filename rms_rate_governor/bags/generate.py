@@ -133,21 +133,33 @@ def _events(duration: float, offset: float = 0.0) -> List[float]:
     return [offset + k * PERIOD for k in range(int(round(duration / PERIOD)))]
 
 
-def write_session(path: str, seed: int, governor: Governor) -> None:
-    """Write ``srms_32k_session``."""
-    sim = ArmSimulation(governor, np.radians(START_DEGREES))
+def _write_scripted(path: str, governor: Governor, start_degrees, duration: float,
+                    stick_at) -> None:
+    """
+    Write a scripted session: joint states of the simulated arm and the stick ``stick_at(t)``.
+
+    :param start_degrees: the arm's first configuration [deg]
+    :param duration: the session's length [s]
+    :param stick_at: the stick at bag time t [s]
+    """
+    sim = ArmSimulation(governor, np.radians(start_degrees))
     names = list(governor.config.joint_names)
-    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(session.duration())]
-    timeline += [(t, 'command') for t in _events(session.duration(), PERIOD / 2)]
+    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(duration)]
+    timeline += [(t, 'command') for t in _events(duration, PERIOD / 2)]
     with BagWriter(path, QOS) as bag:
         for t, kind in _walk(sim, timeline):
             if kind == 'joints':
                 bag.write_message(JOINT_TOPIC, JOINT_STATE, _ns(t),
                                   joint_state(_ns(t), names, sim.q))
             else:
-                u = stick(t, seed)
+                u = stick_at(t)
                 sim.command(u)
                 _write_command(bag, t, u)
+
+
+def write_session(path: str, seed: int, governor: Governor) -> None:
+    """Write ``srms_32k_session``."""
+    _write_scripted(path, governor, START_DEGREES, session.duration(), lambda t: stick(t, seed))
 
 
 # The faults bag's schedule [s]; docs/bags.md and the replay tests use these times.
@@ -236,19 +248,7 @@ def berthing_stick(t: float) -> np.ndarray:
 
 def write_berthing(path: str, seed: int, governor: Governor) -> None:
     """Write ``srms_32k_berthing`` (deterministic: the seed is not used)."""
-    sim = ArmSimulation(governor, np.radians(BERTH_START_DEGREES))
-    names = list(governor.config.joint_names)
-    timeline: List[Tuple[float, str]] = [(t, 'joints') for t in _events(berthing_duration())]
-    timeline += [(t, 'command') for t in _events(berthing_duration(), PERIOD / 2)]
-    with BagWriter(path, QOS) as bag:
-        for t, kind in _walk(sim, timeline):
-            if kind == 'joints':
-                bag.write_message(JOINT_TOPIC, JOINT_STATE, _ns(t),
-                                  joint_state(_ns(t), names, sim.q))
-            else:
-                u = berthing_stick(t)
-                sim.command(u)
-                _write_command(bag, t, u)
+    _write_scripted(path, governor, BERTH_START_DEGREES, berthing_duration(), berthing_stick)
 
 
 def berthing_governor() -> Governor:
