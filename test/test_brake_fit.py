@@ -139,8 +139,8 @@ def test_cli_writes_a_params_file_the_governor_takes(tmp_path):
 
 
 def test_twice_the_noise_doubles_the_intervals(tmp_path, bundled):
-    # README: twice the quantum, rate noise and stamp error double the half-widths and the
-    # errors (over 30 noise seeds the largest error went from 0.8 to 1.7 %)
+    # docs/brake_fit.md: twice the quantum, rate noise and stamp error double the half-widths and
+    # the errors (over 30 noise seeds the largest error went from 0.8 to 1.7 %)
     brake_tests.make_brake_tests(str(tmp_path), seed=1, noise_scale=2.0)
     noisy = cli.run_fit([str(tmp_path)], None, SETTINGS)
     torque, interval = _torques(noisy)
@@ -399,7 +399,7 @@ def test_the_held_bound_is_below_the_exact_holding_torque_with_positions_only():
 
 
 def test_the_node_takes_the_params_file_after_its_config(tmp_path, bundled):
-    # the loop of the README: --params-file config --params-file brakes.yaml
+    # the loop of docs/brake_fit.md: --params-file config --params-file brakes.yaml
     import rclpy
     from rms_rate_governor.ros.node import RateGovernorNode
     out = tmp_path / 'brakes.yaml'

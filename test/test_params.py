@@ -94,7 +94,7 @@ def test_berthing_config(repo):
 
 @pytest.mark.parametrize('payload', sorted(PAYLOAD_LBM))
 def test_config_files_declare_the_payload_bay(repo, payload):
-    # README, "Keep-out zones": the bay Xo 582 to 1307 in, the 15 ft envelope about Zo 400 in
+    # docs/keepout.md: the bay Xo 582 to 1307 in, the 15 ft envelope about Zo 400 in
     cfg = build_config(load_yaml_parameters(os.path.join(repo, 'config',
                                                          f'srms_{payload}.yaml')))
     inch = 0.0254
