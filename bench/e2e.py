@@ -100,6 +100,14 @@ def relay_main(args) -> int:
     return 0
 
 
+def random_sticks(n: int) -> np.ndarray:
+    """Return ``n`` random stick commands (seed 1), each axis deflected or not at random."""
+    rng = np.random.default_rng(1)
+    sticks = rng.uniform(-1.0, 1.0, (n, 6)) * rng.integers(0, 2, (n, 6))
+    sticks[~np.any(sticks, axis=1), 0] = 0.5
+    return sticks * np.array([0.1, 0.1, 0.1, 0.02, 0.02, 0.02])
+
+
 def pub_main(args) -> int:
     """Publish ``n`` stamped commands at ``rate`` and joint states at 25 Hz, on a schedule."""
     import rclpy
@@ -111,11 +119,7 @@ def pub_main(args) -> int:
     node = rclpy.create_node('bench_pub')
     cmd_pub = node.create_publisher(TwistStamped, args.topic, _qos())
     js_pub = node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
-    rng = np.random.default_rng(1)
-    # random sticks, half of them single-axis; the governor works on every one
-    sticks = rng.uniform(-1.0, 1.0, (args.n, 6)) * rng.integers(0, 2, (args.n, 6))
-    sticks[~np.any(sticks, axis=1), 0] = 0.5
-    sticks *= np.array([0.1, 0.1, 0.1, 0.02, 0.02, 0.02])
+    sticks = random_sticks(args.n)
 
     def joint_state():
         msg = JointState()

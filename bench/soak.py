@@ -69,10 +69,7 @@ def drive_main(args) -> int:
     cmd_pub = node.create_publisher(TwistStamped, TOPIC_IN, e2e._qos())
     js_pub = node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
     params = AsyncParameterClient(node, 'rate_governor')
-    rng = np.random.default_rng(1)
-    sticks = rng.uniform(-1.0, 1.0, (4096, 6)) * rng.integers(0, 2, (4096, 6))
-    sticks[~np.any(sticks, axis=1), 0] = 0.5
-    sticks *= np.array([0.1, 0.1, 0.1, 0.02, 0.02, 0.02])
+    sticks = e2e.random_sticks(4096)
 
     def joint_state():
         msg = JointState()
