@@ -1,5 +1,6 @@
 """A ROS probe for the governor: publishes joint states and commands, records what comes back."""
 
+import gc
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -8,7 +9,11 @@ from helpers import SRMS_JOINTS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rms_rate_governor.ros.node import settle_heap
 from sensor_msgs.msg import JointState
+
+# probes alive: the test process's heap stays frozen while there is one
+_alive = 0
 
 
 def twist_tuple(msg):
@@ -40,6 +45,16 @@ class Probe:
     """
 
     def __init__(self, context, node_ns='/rate_governor', stamped=False, name='probe'):
+        global _alive
+        # The probe keeps time for the tests: it streams commands and joint states at set
+        # periods and times the answers. A full collection of the test process's heap (over
+        # 300,000 objects once pinocchio, numba, MuJoCo and Dask are loaded) took up to 456 ms
+        # in a suite run, longer than command_timeout: the governor then rightly timed the
+        # stream out. So the probe settles the heap as the node does (and thaws it when the
+        # last probe goes).
+        if not _alive:
+            settle_heap()
+        _alive += 1
         self.node = rclpy.create_node(name, context=context)
         self.stamped = stamped
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -154,5 +169,9 @@ class Probe:
 
     def destroy(self):
         """Destroy the probe node."""
+        global _alive
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+        _alive -= 1
+        if not _alive:
+            gc.unfreeze()

@@ -98,11 +98,25 @@ def test_command_timeout_publishes_one_zero(system):
 
 
 def command_stream(probe, seconds, cmd=(0.5, 0, 0, 0, 0, 0), period=0.04):
-    """Publish ``cmd`` every ``period`` for ``seconds`` while spinning."""
-    end = time.monotonic() + seconds
+    """
+    Publish ``cmd`` every ``period`` for ``seconds`` while spinning.
+
+    :returns: what a failed assertion on the stream's answers should show: the longest interval
+        between two of its commands or after the last (one past command_timeout, 0.25 s, ends
+        in the timeout's zero) and its answers, nonzero or zero, in order
+    """
+    start = time.monotonic()
+    end = start + seconds
+    before = len(probe.outputs)
+    sent = []
     while time.monotonic() < end:
+        sent.append(time.monotonic())
         probe.command(cmd)
         probe.spin_for(period)
+    sent.append(time.monotonic())
+    gap = max(b - a for a, b in zip(sent, sent[1:]))
+    answers = ''.join('+' if any(o[1]) else '0' for o in probe.outputs[before:])
+    return f'{len(sent) - 1} commands, longest interval {gap:.3f} s; answers {answers}'
 
 
 def first_zero_after(probe, t0):
@@ -115,19 +129,20 @@ def first_zero_after(probe, t0):
 def test_joint_state_dropout_zeroes_within_the_timeout(system):
     proc, probe, log = system
     probe.q = list(CONFIG_1)
-    command_stream(probe, 0.5)
-    assert probe.outputs[-1][1][0] > 0.0
+    stream = command_stream(probe, 0.5)
+    assert probe.outputs[-1][1][0] > 0.0, stream
     probe.q = None
     t_drop = time.monotonic()
-    command_stream(probe, 1.0)
+    stream = command_stream(probe, 1.0)
     t_zero = first_zero_after(probe, t_drop)
+    assert t_zero is not None, stream
     print(f'joint-state dropout to zero output: {t_zero - t_drop:.3f} s')
     # joint_state_timeout 0.5 s; joint states every 0.04 s; commands every 0.04 s.
-    assert t_zero is not None and 0.4 <= t_zero - t_drop <= 0.62
-    assert probe.outputs[-1][1] == (0.0,) * 6
+    assert 0.4 <= t_zero - t_drop <= 0.62, stream
+    assert probe.outputs[-1][1] == (0.0,) * 6, stream
     probe.q = list(CONFIG_1)
-    command_stream(probe, 0.3)
-    assert probe.outputs[-1][1][0] > 0.0
+    stream = command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0, stream
 
 
 @pytest.mark.parametrize('fault, logged', [
@@ -138,8 +153,8 @@ def test_joint_state_dropout_zeroes_within_the_timeout(system):
 def test_bad_joint_states_are_dropped_and_end_in_zero(system, fault, logged):
     proc, probe, log = system
     probe.q = list(CONFIG_1)
-    command_stream(probe, 0.3)
-    assert probe.outputs[-1][1][0] > 0.0
+    stream = command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0, stream
     if fault == 'missing_joint':
         probe.names = probe.names[:5]
         probe.positions_override = list(CONFIG_1)[:5]
@@ -149,17 +164,17 @@ def test_bad_joint_states_are_dropped_and_end_in_zero(system, fault, logged):
         probe.stamp_offset = 1.0
     try:
         t_fault = time.monotonic()
-        command_stream(probe, 1.0)
+        stream = command_stream(probe, 1.0)
         t_zero = first_zero_after(probe, t_fault)
-        assert t_zero is not None and t_zero - t_fault <= 0.62
-        assert probe.outputs[-1][1] == (0.0,) * 6
+        assert t_zero is not None and t_zero - t_fault <= 0.62, stream
+        assert probe.outputs[-1][1] == (0.0,) * 6, stream
     finally:
         probe.names = list(probe.names if len(probe.names) == 6 else
                            probe.names + ['wrist_roll'])
         probe.positions_override = None
         probe.stamp_offset = 0.0
-    command_stream(probe, 0.3)
-    assert probe.outputs[-1][1][0] > 0.0
+    stream = command_stream(probe, 0.3)
+    assert probe.outputs[-1][1][0] > 0.0, stream
     assert proc.poll() is None
     if fault != 'old_stamp':
         with open(log) as stream:
