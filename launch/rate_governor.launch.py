@@ -1,7 +1,8 @@
 """
 Launch the rate governor with a parameter file; it publishes its URDF as robot_description.
 
-Arguments: ``config`` (default: the bundled SRMS 32K file), ``mode`` (empty: the file's),
+Arguments: ``config`` (default: the bundled SRMS 32K file), ``overlay`` (params files applied
+after it, comma-separated: a fitted ``brakes.yaml``), ``mode`` (empty: the file's),
 ``namespace``, ``use_sim_time``, ``urdf`` (empty: the bundled SRMS URDF), ``stamped``.
 """
 
@@ -16,16 +17,17 @@ from launch_ros.actions import Node
 
 def governor_node(context, **extra):
     """Return the rate_governor Node action for the launch arguments in ``context``."""
-    from rms_rate_governor.ros.launch_support import governor_overrides
+    from rms_rate_governor.ros.launch_support import governor_overrides, parameter_files
 
-    config = LaunchConfiguration('config').perform(context)
+    files = parameter_files(LaunchConfiguration('config').perform(context),
+                            LaunchConfiguration('overlay').perform(context))
     overrides = governor_overrides(LaunchConfiguration('mode').perform(context),
                                    LaunchConfiguration('use_sim_time').perform(context),
                                    LaunchConfiguration('urdf').perform(context),
                                    LaunchConfiguration('stamped').perform(context))
     return Node(package='rms_rate_governor', executable='rate_governor', name='rate_governor',
                 namespace=LaunchConfiguration('namespace').perform(context), output='screen',
-                parameters=[config, overrides], **extra)
+                parameters=files + [overrides], **extra)
 
 
 def declare_arguments():
@@ -35,6 +37,9 @@ def declare_arguments():
         DeclareLaunchArgument('config', default_value=os.path.join(share, 'config',
                                                                    'srms_32k.yaml'),
                               description='rate_governor parameter file'),
+        DeclareLaunchArgument('overlay', default_value='',
+                              description='params files applied after config, comma-separated '
+                                          '(e.g. the brakes.yaml of rms_brake_fit)'),
         DeclareLaunchArgument('mode', default_value='',
                               description='proportional | full_deflection | clip; empty: the '
                                           "config file's"),

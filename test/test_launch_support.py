@@ -19,6 +19,18 @@ def test_governor_overrides():
         'urdf_file': '/x.urdf', 'stamped': True}
 
 
+def test_parameter_files_put_the_overlays_after_the_config(tmp_path):
+    # later params files override earlier ones: a fitted brakes.yaml goes on top of the arm's
+    files = []
+    for name in ('arm.yaml', 'brakes.yaml', 'stops.yaml'):
+        files.append(str(tmp_path / name))
+        (tmp_path / name).write_text('rate_governor:\n  ros__parameters: {}\n')
+    assert launch_support.parameter_files(files[0]) == files[:1]
+    assert launch_support.parameter_files(files[0], f' {files[1]} ,{files[2]},') == files
+    with pytest.raises(ValueError, match='params file not found: .*nothing.yaml'):
+        launch_support.parameter_files(files[0], str(tmp_path / 'nothing.yaml'))
+
+
 @pytest.mark.parametrize('namespace, prefix', [('', ''), ('arm', '/arm'), ('/arm/', '/arm')])
 def test_replay_arguments_feed_and_record_the_governor(namespace, prefix):
     args = launch_support.replay_arguments('bag', 'out', '2', namespace)

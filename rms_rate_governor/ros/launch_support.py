@@ -6,6 +6,7 @@ The launch files in ``launch/`` only turn launch arguments into these calls' inp
 Layer: ros (the node shell; uses the core).
 """
 
+import os
 from typing import Dict, List
 
 # The bundled bags' hand-controller topic.
@@ -41,6 +42,24 @@ def governor_overrides(mode: str, use_sim_time: str, urdf: str,
     if urdf:
         overrides['urdf_file'] = urdf
     return overrides
+
+
+def parameter_files(config: str, overlay: str = '') -> List[str]:
+    """
+    Return the governor's params files in the order they apply: ``config``, then the overlays.
+
+    A later file overrides what an earlier one sets (ROS's own rule for several
+    ``--params-file``), so a fitted ``brakes.yaml`` goes on top of the arm's config.
+
+    :param config: the arm's params file
+    :param overlay: '' or params files separated by commas (spaces around them are ignored)
+    :raises ValueError: when a file named is not there
+    """
+    files = [config] + [f.strip() for f in overlay.split(',') if f.strip()]
+    missing = [f for f in files if not os.path.isfile(f)]
+    if missing:
+        raise ValueError(f'params file not found: {", ".join(missing)}')
+    return files
 
 
 def governor_topics(namespace: str = '') -> Dict[str, str]:
