@@ -86,11 +86,19 @@ class Probe:
         self.limit_msgs.append(msg)
 
     def _on_diag(self, msg):
+        # (receipt [s, monotonic], level, message, values, publication stamp [s, ROS time]):
+        # the executor takes ready subscriptions in their order, not the messages' order, so a
+        # message published before another can be taken after it; the stamp tells
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         for status in msg.status:
             if status.name.startswith('rate_governor'):
                 values = {kv.key: kv.value for kv in status.values}
                 self.diagnostics.append((time.monotonic(), status.level[0] if isinstance(
-                    status.level, bytes) else status.level, status.message, values))
+                    status.level, bytes) else status.level, status.message, values, stamp))
+
+    def now(self):
+        """Return the probe's ROS time [s] (the system clock, as the governor's)."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     def _publish_joints(self):
         if self.q is None:

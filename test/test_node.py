@@ -288,7 +288,6 @@ def test_commands_a_full_queue_drops_are_counted(context):
         node.governor.step = held_step
         stamps = {(t.sec, t.nanosec): k for k, t in enumerate(burst)}
         before = len(probe.outputs)
-        t0 = time.monotonic()
         probe.command(command, stamp=burst[0])
 
         def answers():
@@ -296,11 +295,13 @@ def test_commands_a_full_queue_drops_are_counted(context):
                     for o in probe.outputs[before:]]
 
         assert probe.wait_for(lambda: len(burst) - 1 in answers(), 10.0)
-        done = time.monotonic()
-        assert probe.wait_for(lambda: any(d[0] > done for d in probe.diagnostics), 3.0)
+        # a diagnostics message published after the last answer was seen here: by then the
+        # node had counted the whole burst (one published before it can be taken after it)
+        done = probe.now()
+        assert probe.wait_for(lambda: any(d[4] > done for d in probe.diagnostics), 3.0)
         got = [k for k in answers() if k is not None]
         assert got == sorted(set(got)) and got[0] == 0
-        final = [d[3] for d in probe.diagnostics if d[0] > t0][-1]
+        final = next(d[3] for d in probe.diagnostics if d[4] > done)
         received, dropped = int(final['commands']), int(final['commands_dropped'])
         assert received + dropped == len(burst), final
         assert int(final['commands_superseded']) + dropped == len(burst) - len(got), final
