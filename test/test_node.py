@@ -154,7 +154,7 @@ def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
         out2 = probe.command_and_wait([0.5, 0, 0, 0, 0, 0])
         assert out2[0] == pytest.approx(2.0 * out[0], rel=1e-9)
         # Diagnostics carry the numbers (the next periodic message, after the change).
-        level, message, values = next_diagnostics(probe, [0.5, 0, 0, 0, 0, 0])[1:]
+        level, message, values = next_diagnostics(probe, [0.5, 0, 0, 0, 0, 0])[1:4]
         assert level == 0 and values['mode'] == 'proportional'
         assert float(values['v_max_m_s']) == pytest.approx(2.0 * expected.v_max, rel=1e-4)
         assert math.isnan(float(values['w_max_rad_s']))
