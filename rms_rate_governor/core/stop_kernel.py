@@ -48,10 +48,21 @@ _ZENO = 100
 STOPPED, OUT_OF_STEPS, NO_PHASE, TOO_FAR = 0, 1, 2, 3
 
 
-# A workspace for the dynamics: every array one call fills, allocated once per stop.
+# A workspace for the dynamics: every array one call fills, allocated once per stop, so that no
+# call allocates (an allocation costs as much as a few hundred flops here). Small buffers share
+# an array: numba passes each array of a namedtuple as about ten arguments to every call, so
+# fewer arrays are cheaper calls. ``v6``: a spatial column, a unit vector, a momentum and a
+# body's first moment (its first three); ``m66``: the Cholesky factor of ``M_bb``, then ``M_bb``;
+# ``r33``: a joint frame's rotation and a body's ``I R^T``; ``pose``: the tool's origin, its
+# rotation's three rows, and a zone sample's angular and linear velocity and point.
 Work = namedtuple('Work', ('rot', 'pos', 'sub', 'mass', 'moment', 'inertia', 'c_mass',
                            'c_moment', 'c_inertia', 'mbj', 'mjj', 'vel', 'acc', 'force',
-                           'coupling', 'base', 'h', 'c', 'tmp6', 'low6'))
+                           'coupling', 'base', 'h', 'c', 'v6', 'm66', 'r33', 'pose'))
+# The integration's scratch, likewise: ``ks`` the seven Dormand-Prince stages and a stage's
+# state; ``vn`` a phase's joint torques, its accelerations, the free joints' right-hand side, a
+# step's middle positions and rates; ``nn`` the free joints' inertia and its Cholesky factor;
+# ``free`` the free joints and ``idx`` their indices.
+Scratch = namedtuple('Scratch', ('ks', 'vn', 'nn', 'free', 'idx'))
 
 
 @numba.njit(cache=True)
@@ -62,7 +73,15 @@ def workspace(nb):
                 np.zeros((nb, 3)), np.zeros((nb, 3, 3)), np.zeros(nb), np.zeros((nb, 3)),
                 np.zeros((nb, 3, 3)), np.zeros((6, n)), np.zeros((n, n)), np.zeros((nb, 6)),
                 np.zeros((nb, 6)), np.zeros((nb, 6)), np.zeros((6, n)), np.zeros(6),
-                np.zeros((n, n)), np.zeros(n), np.zeros(6), np.zeros((6, 6)))
+                np.zeros((n, n)), np.zeros(n), np.zeros((4, 6)), np.zeros((2, 6, 6)),
+                np.zeros((2, 3, 3)), np.zeros((7, 3)))
+
+
+@numba.njit(cache=True)
+def scratch_of(n):
+    """Return a :data:`Scratch` for ``n`` joints."""
+    return Scratch(np.zeros((8, 3 * n)), np.zeros((5, n)), np.zeros((2, n, n)),
+                   np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64))
 
 
 @numba.njit(cache=True)
@@ -74,7 +93,7 @@ def _kinematics(chain, q, work):
         for b in range(3):
             rot[0, a, b] = 1.0 if a == b else 0.0
         pos[0, a] = 0.0
-    rj = np.empty((3, 3))
+    rj = work.r33[0]
     for i in range(1, nb):
         par = chain.parent[i]
         pr = chain.place_rot[i]
@@ -123,10 +142,17 @@ def _kinematics(chain, q, work):
 
 @numba.njit(cache=True)
 def _tool_pose(chain, work):
-    """Return the tool frame's origin and rotation from filled kinematics."""
+    """Return the tool frame's origin and rotation from filled kinematics (fresh arrays)."""
+    _tool_pose_into(chain, work)
+    return work.pose[0].copy(), work.pose[1:4].copy()
+
+
+@numba.njit(cache=True)
+def _tool_pose_into(chain, work):
+    """Fill ``work.pose[0]`` and ``work.pose[1:4]`` with the tool's origin and rotation."""
     b = chain.tool_body
-    p = np.empty(3)
-    r = np.empty((3, 3))
+    p = work.pose[0]
+    r = work.pose[1:4]
     for a in range(3):
         s = work.pos[b, a]
         for k in range(3):
@@ -137,7 +163,6 @@ def _tool_pose(chain, work):
             for k in range(3):
                 t += work.rot[b, a, k] * chain.tool_rot[k, c]
             r[a, c] = t
-    return p, r
 
 
 @numba.njit(cache=True)
@@ -152,25 +177,30 @@ def tool_pose(chain, q):
 def _place_bodies(bodies, work):
     """Fill each body's mass, first moment and inertia about the base origin (base axes)."""
     rot, pos = work.rot, work.pos
+    g = work.v6[3]
+    rt = work.r33[1]
     for i in range(rot.shape[0]):
         m = bodies.mass[i]
         hl = bodies.moment[i]
         il = bodies.inertia[i]
-        g = np.empty(3)
         for a in range(3):
             g[a] = rot[i, a, 0] * hl[0] + rot[i, a, 1] * hl[1] + rot[i, a, 2] * hl[2]
         px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
         pg = px * g[0] + py * g[1] + pz * g[2]
         pp = px * px + py * py + pz * pz
+        # (I R^T)[k, b], once for the three rows of R I R^T that use it (summed as before)
+        for k in range(3):
+            for b in range(3):
+                t = 0.0
+                for m2 in range(3):
+                    t += il[k, m2] * rot[i, b, m2]
+                rt[k, b] = t
         for a in range(3):
             for b in range(3):
                 # (R I R^T)[a, b]
                 s = 0.0
                 for k in range(3):
-                    t = 0.0
-                    for m2 in range(3):
-                        t += il[k, m2] * rot[i, b, m2]
-                    s += rot[i, a, k] * t
+                    s += rot[i, a, k] * rt[k, b]
                 work.inertia[i, a, b] = s - m * pos[i, a] * pos[i, b] - pos[i, a] * g[b] - \
                     g[a] * pos[i, b]
             work.inertia[i, a, a] += m * pp + 2.0 * pg
@@ -199,7 +229,12 @@ def _apply(m, h, inertia, vec, out):
 @numba.njit(cache=True)
 def _cholesky(a, low):
     """Fill ``low`` with the Cholesky factor of the small ``a``; return False if not definite."""
-    n = a.shape[0]
+    return _cholesky_m(a, low, a.shape[0])
+
+
+@numba.njit(cache=True)
+def _cholesky_m(a, low, n):
+    """Do :func:`_cholesky` on the leading ``n`` by ``n`` block of ``a``."""
     for i in range(n):
         for j in range(i + 1):
             s = a[i, j]
@@ -217,7 +252,12 @@ def _cholesky(a, low):
 @numba.njit(cache=True)
 def _cholesky_solve(low, x):
     """Overwrite ``x`` with ``a^-1 x`` given the Cholesky factor ``low`` of ``a``."""
-    n = x.shape[0]
+    _cholesky_solve_m(low, x, x.shape[0])
+
+
+@numba.njit(cache=True)
+def _cholesky_solve_m(low, x, n):
+    """Do :func:`_cholesky_solve` on the leading ``n`` entries of ``x``."""
     for i in range(n):
         s = x[i]
         for k in range(i):
@@ -250,7 +290,7 @@ def _dynamics(chain, bodies, q, qdot, work):
             for b in range(3):
                 ci[par, a, b] += ci[i, a, b]
     mbj = work.mbj
-    col = work.tmp6
+    col = work.v6[0]
     for i in range(1, nb):
         _apply(cm[i], ch[i], ci[i], sub[i], col)
         for r in range(6):
@@ -266,15 +306,15 @@ def _dynamics(chain, bodies, q, qdot, work):
             mjj[k - 1, i - 1] = v
             i = chain.parent[i]
     # M_bb, the whole chain's spatial inertia, factored
-    mbb = np.empty((6, 6))
-    unit = np.zeros(6)
+    mbb = work.m66[1]
+    unit = work.v6[1]
     for r in range(6):
         unit[:] = 0.0
         unit[r] = 1.0
         _apply(cm[0], ch[0], ci[0], unit, col)
         for a in range(6):
             mbb[a, r] = col[a]
-    low = work.low6
+    low = work.m66[0]
     if not _cholesky(mbb, low):
         return False
     # zero momentum: the base's twist
@@ -287,7 +327,7 @@ def _dynamics(chain, bodies, q, qdot, work):
     _cholesky_solve(low, base)
     # Newton-Euler with zero accelerations: the bias forces
     vel, acc, force = work.vel, work.acc, work.force
-    mom = np.empty(6)
+    mom = work.v6[2]
     for r in range(6):
         vel[0, r] = base[r]
         acc[0, r] = 0.0
@@ -388,27 +428,47 @@ def _accelerations(h, c, torque, free):
     :returns: ``(qddot, hold)``: ``hold`` the torque each held joint's brake must supply
     """
     n = c.shape[0]
-    idx = np.flatnonzero(free)
-    m = idx.shape[0]
     acc = np.zeros(n)
+    hold = np.zeros(n)
+    _accelerations_into(h, c, torque, free, acc, hold, np.zeros(n, dtype=np.int64),
+                        np.zeros((n, n)), np.zeros(n), np.zeros((n, n)))
+    return acc, hold
+
+
+@numba.njit(cache=True)
+def _accelerations_into(h, c, torque, free, acc, hold, idx, sub, rhs, low):
+    """
+    Fill ``acc`` and ``hold`` as :func:`_accelerations` returns them.
+
+    ``idx``, ``sub``, ``rhs``, ``low``: scratch of ``n``, ``(n, n)``, ``n``, ``(n, n)``.
+    """
+    n = c.shape[0]
+    m = 0
+    for i in range(n):
+        acc[i] = 0.0
+        if free[i]:
+            idx[m] = i
+            m += 1
     if m > 0:
-        sub = np.empty((m, m))
-        rhs = np.empty(m)
         for a in range(m):
             rhs[a] = torque[idx[a]] - c[idx[a]]
             for b in range(m):
                 sub[a, b] = h[idx[a], idx[b]]
-        x = solve_spd(sub, rhs)
-        for a in range(m):
-            acc[idx[a]] = x[a]
-    hold = np.zeros(n)
+        if _cholesky_m(sub, low, m):
+            _cholesky_solve_m(low, rhs, m)
+            for a in range(m):
+                acc[idx[a]] = rhs[a]
+        else:
+            for a in range(m):
+                acc[idx[a]] = np.nan
     for i in range(n):
         if not free[i]:
             s = c[i]
             for k in range(n):
                 s += h[i, k] * acc[k]
             hold[i] = s
-    return acc, hold
+        else:
+            hold[i] = 0.0
 
 
 @numba.njit(cache=True)
@@ -417,14 +477,23 @@ def _torques(tau, stiffness, windup, rigid, slipping, signs):
     n = tau.shape[0]
     torque = np.zeros(n)
     free = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
+    _torques_into(tau, stiffness, windup, rigid, slipping, signs, torque, free)
+    return torque, free
+
+
+@numba.njit(cache=True)
+def _torques_into(tau, stiffness, windup, rigid, slipping, signs, torque, free):
+    """Fill ``torque`` and ``free`` as :func:`_torques` returns them."""
+    for i in range(tau.shape[0]):
         if not rigid[i]:
             free[i] = True
             torque[i] = -stiffness[i] * windup[i]
         elif slipping[i]:
             free[i] = True
             torque[i] = -tau[i] * signs[i]
-    return torque, free
+        else:
+            free[i] = False
+            torque[i] = 0.0
 
 
 @numba.njit(cache=True)
@@ -523,23 +592,47 @@ def _search(h, c, tau, stiffness, windup, rigid, slipping, signs, rest, forced, 
 
 
 @numba.njit(cache=True)
-def _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs, braking):
-    """Return ``dy/dt`` of ``y = [q, qdot, windup]`` in the current phase, and the hold torques."""
-    if not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
-        return np.full(3 * n, np.nan), np.zeros(n)
+def _derivative(chain, bodies, work, scratch, y, n, tau, stiffness, rigid, slipping, signs,
+                braking, ready=False):
+    """
+    Return ``dy/dt`` of ``y = [q, qdot, windup]`` in the current phase, and the hold torques.
+
+    :param ready: ``work`` holds the dynamics at ``y`` already (they are not computed again)
+    """
+    dy = np.empty(3 * n)
+    hold = np.empty(n)
+    _derivative_into(chain, bodies, work, scratch, y, n, tau, stiffness, rigid, slipping, signs,
+                     braking, dy, hold, ready)
+    return dy, hold
+
+
+@numba.njit(cache=True)
+def _derivative_into(chain, bodies, work, scratch, y, n, tau, stiffness, rigid, slipping, signs,
+                     braking, dy, hold, ready):
+    """Fill ``dy`` and ``hold`` as :func:`_derivative` returns them."""
+    if not ready and not _dynamics(chain, bodies, y[:n], y[n:2 * n], work):
+        for i in range(3 * n):
+            dy[i] = np.nan
+        for i in range(n):
+            hold[i] = 0.0
+        return
+    torque, free = scratch.vn[0], scratch.free
     if braking:
-        torque, free = _torques(tau, stiffness, y[2 * n:], rigid, slipping, signs)
+        _torques_into(tau, stiffness, y[2 * n:], rigid, slipping, signs, torque, free)
     else:
-        torque = np.zeros(n)
-        free = np.ones(n, dtype=np.bool_)
-    acc, hold = _accelerations(work.h, work.c, torque, free)
-    dy = np.zeros(3 * n)
+        for i in range(n):
+            torque[i] = 0.0
+            free[i] = True
+    acc = scratch.vn[1]
+    _accelerations_into(work.h, work.c, torque, free, acc, hold, scratch.idx, scratch.nn[0],
+                        scratch.vn[2], scratch.nn[1])
     for i in range(n):
         dy[i] = y[n + i]
         dy[n + i] = acc[i]
         if braking and not rigid[i] and not slipping[i]:
             dy[2 * n + i] = y[n + i]
-    return dy, hold
+        else:
+            dy[2 * n + i] = 0.0
 
 
 # Dormand and Prince's embedded 5(4) pair: nodes, stages, the fifth-order weights (the last
@@ -555,8 +648,8 @@ _DP_E = (71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.
 
 
 @numba.njit(cache=True)
-def _dp5(chain, bodies, work, y, k1, dt, n, tau, stiffness, rigid, slipping, signs, braking,
-         scales):
+def _dp5(chain, bodies, work, scratch, y, k1, dt, n, tau, stiffness, rigid, slipping, signs,
+         braking, scales):
     """
     Return one Dormand-Prince step of ``dt`` from ``y`` (``k1``: dy/dt at ``y``).
 
@@ -565,34 +658,44 @@ def _dp5(chain, bodies, work, y, k1, dt, n, tau, stiffness, rigid, slipping, sig
         largest ratio of the embedded fourth-order difference to its scale
     """
     m = y.shape[0]
-    ks = np.empty((7, m))
-    ks[0] = k1
-    hold = np.zeros(n)
+    # the stages in the workspace; each sum accumulated in place in the order of the weights
+    ks = scratch.ks
+    trial = scratch.ks[7]
+    hold = np.empty(n)
+    for i in range(m):
+        ks[0, i] = k1[i]
     for stage in range(5):
-        trial = y.copy()
+        for i in range(m):
+            trial[i] = y[i]
         row = _DP_A[stage]
         for j in range(stage + 1):
             if row[j] != 0.0:
-                trial += (dt * row[j]) * ks[j]
-        ks[stage + 1], hold = _derivative(chain, bodies, work, trial, n, tau, stiffness, rigid,
-                                          slipping, signs, braking)
+                w = dt * row[j]
+                for i in range(m):
+                    trial[i] += w * ks[j, i]
+        _derivative_into(chain, bodies, work, scratch, trial, n, tau, stiffness, rigid, slipping,
+                         signs, braking, ks[stage + 1], hold, False)
     out = y.copy()
     for j in range(6):
         if _DP_B[j] != 0.0:
-            out += (dt * _DP_B[j]) * ks[j]
+            w = dt * _DP_B[j]
+            for i in range(m):
+                out[i] += w * ks[j, i]
     for i in range(n):
         if braking and rigid[i] and not slipping[i]:
             # a held rigid joint stays where it is
             out[n + i] = 0.0
-    ks[6], hold = _derivative(chain, bodies, work, out, n, tau, stiffness, rigid, slipping,
-                              signs, braking)
+    k_end = np.empty(m)
+    _derivative_into(chain, bodies, work, scratch, out, n, tau, stiffness, rigid, slipping,
+                     signs, braking, k_end, hold, False)
     err = 0.0
     for i in range(m):
         e = 0.0
-        for j in range(7):
+        for j in range(6):
             e += _DP_E[j] * ks[j, i]
+        e += _DP_E[6] * k_end[i]
         err = max(err, abs(dt * e) / scales[i])
-    return out, ks[6].copy(), hold, err
+    return out, k_end, hold, err
 
 
 @numba.njit(cache=True)
@@ -670,11 +773,16 @@ def _first_root(g0, d0, g1, d1, step):
 def _excursion(chain, work, q, p0, r0):
     """Return the tool's distance from ``p0`` and eigen-angle from ``r0`` at ``q``."""
     _kinematics(chain, q, work)
-    p, r = _tool_pose(chain, work)
-    d = p - p0
-    cos = 0.5 * (np.sum(r0 * r) - 1.0)
-    return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), \
-        math.acos(max(-1.0, min(1.0, cos)))
+    _tool_pose_into(chain, work)
+    p, r = work.pose[0], work.pose[1:4]
+    d0, d1, d2 = p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]
+    # the trace of r0^T r, summed in the array's order
+    trace = 0.0
+    for a in range(3):
+        for b in range(3):
+            trace += r0[a, b] * r[a, b]
+    cos = 0.5 * (trace - 1.0)
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), math.acos(max(-1.0, min(1.0, cos)))
 
 
 @numba.njit(cache=True)
@@ -741,9 +849,12 @@ def _zone_distances(chain, work, qdot, zones, dist):
     :param dist: filled: each zone's smallest signed distance over the points [m]
     :returns: the largest speed of any point relative to the base body [m/s]
     """
-    p, r = _tool_pose(chain, work)
-    w = np.zeros(3)
-    v = np.zeros(3)
+    _tool_pose_into(chain, work)
+    p, r = work.pose[0], work.pose[1:4]
+    w, v = work.pose[4], work.pose[5]
+    for a in range(3):
+        w[a] = 0.0
+        v[a] = 0.0
     body = chain.tool_body
     while body > 0:
         rate = qdot[chain.joint[body]]
@@ -756,7 +867,7 @@ def _zone_distances(chain, work, qdot, zones, dist):
     for z in range(nz):
         dist[z] = math.inf
     top = 0.0
-    x = np.empty(3)
+    x = work.pose[6]
     for k in range(zones.points.shape[0]):
         for a in range(3):
             x[a] = p[a] + r[a, 0] * zones.points[k, 0] + r[a, 1] * zones.points[k, 1] + \
@@ -829,6 +940,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
     delay, time_scale, tol, coarseness, max_steps, max_distance, max_angle = settings
     n = tau.shape[0]
     work = workspace(chain.parent.shape[0])
+    scratch = scratch_of(n)
     rigid = stiffness <= 0.0
     y = np.zeros(3 * n)
     y[:n] = q0
@@ -873,8 +985,10 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
         if not ok:
             return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
     h = dt_max / 8.0
-    k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping, signs,
-                           braking)
+    # braking: _start_braking left the dynamics at y in work
+    k1, hold = _derivative(chain, bodies, work, scratch, y, n, tau, stiffness, rigid, slipping,
+                           signs, braking, braking)
+    mid, rates = scratch.vn[3], scratch.vn[4]
     while steps < max_steps:
         if braking and not np.any(slipping) and _rigid_at_rest(y, n, rigid):
             # every brake holds: done, or, with springs, once the slowest mode has swung
@@ -893,8 +1007,8 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
         if held_since >= 0.0:
             step = min(step, held_since + window - t + 1e-12)
         step = max(step, 1e-12 * time_scale)
-        y1, k_end, hold_end, err = _dp5(chain, bodies, work, y, k1, step, n, tau, stiffness,
-                                        rigid, slipping, signs, braking, scales)
+        y1, k_end, hold_end, err = _dp5(chain, bodies, work, scratch, y, k1, step, n, tau,
+                                        stiffness, rigid, slipping, signs, braking, scales)
         steps += 1
         if not err <= 1.0:
             # rejected: a shorter step
@@ -904,13 +1018,15 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
         hit = -1
         if braking:
             y1, k_end, hold_end, step, hit = _locate_event(
-                chain, bodies, work, y, k1, hold, step, y1, k_end, hold_end, n, tau, stiffness,
-                rigid, slipping, signs, rate_scale, scales, time_scale)
+                chain, bodies, work, scratch, y, k1, hold, step, y1, k_end, hold_end, n, tau,
+                stiffness, rigid, slipping, signs, rate_scale, scales, time_scale)
             if hit == RETRY:
                 h = 0.25 * step
                 continue
         # the largest excursion: the step's middle (cubic Hermite) and its end
-        mid = 0.5 * (y[:n] + y1[:n]) + 0.125 * step * (y[n:2 * n] - y1[n:2 * n])
+        w = 0.125 * step
+        for i in range(n):
+            mid[i] = 0.5 * (y[i] + y1[i]) + w * (y[n + i] - y1[n + i])
         for which in range(2):
             probe = mid if which == 0 else y1[:n]
             dist, ang = _excursion(chain, work, probe, p0, r0)
@@ -918,8 +1034,8 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
             angle = max(angle, ang)
             if nz > 0 and which == 0:
                 # the rates' cubic Hermite too, its slopes the accelerations
-                rates = 0.5 * (y[n:2 * n] + y1[n:2 * n]) + \
-                    0.125 * step * (k1[n:2 * n] - k_end[n:2 * n])
+                for i in range(n):
+                    rates[i] = 0.5 * (y[n + i] + y1[n + i]) + w * (k1[n + i] - k_end[n + i])
                 speed_mid = _zone_distances(chain, work, rates, zones, d_mid)
             elif nz > 0:
                 speed_end = _zone_distances(chain, work, y1[n:2 * n], zones, d_end)
@@ -944,8 +1060,8 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
                                                      rigid)
                 if not ok:
                     return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
-                k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid,
-                                       slipping, signs, braking)
+                k1, hold = _derivative(chain, bodies, work, scratch, y, n, tau, stiffness, rigid,
+                                       slipping, signs, braking, True)
             continue
         if hit >= 0:
             events += 1
@@ -953,6 +1069,8 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
             if instant > _ZENO:
                 # events without time passing: no stop can be vouched for
                 return StopResult(distance, angle, t, events, NO_PHASE, steps, clear)
+            # a rigid joint's event computes the dynamics at y for its phase; a spring's does not
+            ready = rigid[hit]
             if rigid[hit]:
                 breaking = -1 if slipping[hit] else hit
                 if slipping[hit]:
@@ -970,13 +1088,13 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
                 slipping[hit] = True
                 signs[hit] = 1.0 if y[2 * n + hit] > 0.0 else -1.0
                 y[2 * n + hit] = signs[hit] * tau[hit] / stiffness[hit]
-            k1, hold = _derivative(chain, bodies, work, y, n, tau, stiffness, rigid, slipping,
-                                   signs, braking)
+            k1, hold = _derivative(chain, bodies, work, scratch, y, n, tau, stiffness, rigid,
+                                   slipping, signs, braking, ready)
     return StopResult(distance, angle, t, events, OUT_OF_STEPS, steps, clear)
 
 
 @numba.njit(cache=True)
-def _locate_event(chain, bodies, work, y, k1, hold0, step, y1, k_hi, hold_hi, n, tau,
+def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, hold_hi, n, tau,
                   stiffness, rigid, slipping, signs, rate_scale, scales, time_scale):
     """
     Return the step cut at the first event inside it: ``(y_end, dy/dt, hold, step, joint)``.
@@ -1024,8 +1142,8 @@ def _locate_event(chain, bodies, work, y, k1, hold0, step, y1, k_hi, hold_hi, n,
                     f = a / (a - b)
                 frac = min(frac, f)
         trial = lo + min(max(frac, 1e-6), 1.0 - 1e-9) * (hi - lo)
-        y_t, k_t, hold_t, _ = _dp5(chain, bodies, work, y, k1, trial, n, tau, stiffness, rigid,
-                                   slipping, signs, True, scales)
+        y_t, k_t, hold_t, _ = _dp5(chain, bodies, work, scratch, y, k1, trial, n, tau, stiffness,
+                                   rigid, slipping, signs, True, scales)
         g_t = _events(y_t, hold_t, n, tau, stiffness, rigid, slipping, signs, rate_scale)
         worst = np.argmin(g_t)
         if g_t[worst] < 0.0:
