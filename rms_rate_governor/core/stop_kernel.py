@@ -48,6 +48,10 @@ _ZENO = 100
 STOPPED, OUT_OF_STEPS, NO_PHASE, TOO_FAR = 0, 1, 2, 3
 
 
+# The small helpers of the dynamics and the integration are inlined (numba's inline='always': the
+# same operations, so the same results): a call passes each array of its namedtuples as some ten
+# arguments and counts its references, which cost more than the helper's arithmetic. The larger
+# functions are not (each inlined copy of the dynamics adds about 30 s to the first compilation).
 # A workspace for the dynamics: every array one call fills, allocated once per stop, so that no
 # call allocates (an allocation costs as much as a few hundred flops here). Small buffers share
 # an array: numba passes each array of a namedtuple as about ten arguments to every call, so
@@ -84,7 +88,7 @@ def scratch_of(n):
                    np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _kinematics(chain, q, work):
     """Fill the bodies' rotations, origins (base body frame) and motion subspaces at ``q``."""
     rot, pos, sub = work.rot, work.pos, work.sub
@@ -147,7 +151,7 @@ def _tool_pose(chain, work):
     return work.pose[0].copy(), work.pose[1:4].copy()
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _tool_pose_into(chain, work):
     """Fill ``work.pose[0]`` and ``work.pose[1:4]`` with the tool's origin and rotation."""
     b = chain.tool_body
@@ -173,7 +177,7 @@ def tool_pose(chain, q):
     return _tool_pose(chain, work)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _place_bodies(bodies, work):
     """Fill each body's mass, first moment and inertia about the base origin (base axes)."""
     rot, pos = work.rot, work.pos
@@ -208,7 +212,7 @@ def _place_bodies(bodies, work):
         work.mass[i] = m
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _apply(m, h, inertia, vec, out):
     """
     Write the spatial inertia ``(m, h, I)`` times ``vec = [w; v]`` into ``out``.
@@ -232,7 +236,7 @@ def _cholesky(a, low):
     return _cholesky_m(a, low, a.shape[0])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _cholesky_m(a, low, n):
     """Do :func:`_cholesky` on the leading ``n`` by ``n`` block of ``a``."""
     for i in range(n):
@@ -255,7 +259,7 @@ def _cholesky_solve(low, x):
     _cholesky_solve_m(low, x, x.shape[0])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _cholesky_solve_m(low, x, n):
     """Do :func:`_cholesky_solve` on the leading ``n`` entries of ``x``."""
     for i in range(n):
@@ -435,7 +439,7 @@ def _accelerations(h, c, torque, free):
     return acc, hold
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _accelerations_into(h, c, torque, free, acc, hold, idx, sub, rhs, low):
     """
     Fill ``acc`` and ``hold`` as :func:`_accelerations` returns them.
@@ -481,7 +485,7 @@ def _torques(tau, stiffness, windup, rigid, slipping, signs):
     return torque, free
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def _torques_into(tau, stiffness, windup, rigid, slipping, signs, torque, free):
     """Fill ``torque`` and ``free`` as :func:`_torques` returns them."""
     for i in range(tau.shape[0]):
