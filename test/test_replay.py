@@ -67,6 +67,33 @@ def run(bag, output, rate, params=(), during=None, config=CONFIG_32K):
     return data, gov_text
 
 
+def assert_accounted(data, commands):
+    """
+    Assert that the run played ``commands`` and that each one without an answer was counted.
+
+    While a step runs (braked_stop: 5 to 20 ms; longer when the process waits for a CPU, as it
+    does on this 2-core VM while other processes run: bench/stall_trace.py) the commands queue
+    up; the governor answers the newest and counts the others as superseded, and a queue that
+    fills up (depth 10, the default) drops its oldest, which the node counts from the gaps in
+    the replay's sequence numbers. So the commands without an answer must be exactly those two
+    counts, none lost unaccounted. On failure, the bag times of the commands without an answer
+    say when it happened.
+
+    :returns: ``(unanswered, superseded, dropped)``: the indices of the commands without an
+        answer, and the node's two counts at the end of the run
+    """
+    answered = {i for i, _ in command_pairs(data)}
+    t_in = data['cmd_in_t']
+    unanswered = [i for i in range(len(t_in)) if i not in answered]
+    final = diagnostics_values(data['path'])[-1][1]
+    superseded, dropped = int(final['commands_superseded']), int(final['commands_dropped'])
+    assert len(t_in) == commands
+    assert int(final['commands']) + dropped == commands, final
+    assert superseded + dropped == len(unanswered), \
+        (superseded, dropped, [round(float(t_in[i]), 3) for i in unanswered][:20])
+    return unanswered, superseded, dropped
+
+
 def change_brakes_at(bag_time):
     """Return a ``during`` hook: at ``bag_time`` on /clock, make the brakes 4x stronger."""
     def hook(governor):
@@ -109,23 +136,10 @@ def session_full(tmp_path_factory):
 def test_session_full_deflection_never_above_the_safe_speed(session_full):
     data, report, _ = session_full
     assert report['above_safe'] == 0
-    # Every command is answered, superseded or dropped, and the node accounts for each. While a
-    # step runs (braked_stop: 5 to 20 ms; longer when the process waits for a CPU, as it does
-    # on this 2-core VM while other processes run: bench/stall_trace.py) the commands queue up;
-    # the governor answers the newest and counts the others as superseded, and a queue that
-    # fills up (depth 10, the default) drops its oldest, which the node counts from the gaps in
-    # the replay's sequence numbers. So the commands without an answer must be exactly those
-    # two counts, none lost unaccounted. Plus one zero at the command timeout after the last.
-    # On failure, the bag times of the commands without an answer say when it happened.
+    # every command is answered, superseded or dropped, and the node accounts for each
+    unanswered, superseded, dropped = assert_accounted(data, 1525)
     answered = {i for i, _ in command_pairs(data)}
     t_in = data['cmd_in_t']
-    unanswered = [i for i in range(len(t_in)) if i not in answered]
-    final = diagnostics_values(data['path'])[-1][1]
-    superseded, dropped = int(final['commands_superseded']), int(final['commands_dropped'])
-    assert report['commands'] == 1525
-    assert int(final['commands']) + dropped == 1525, final
-    assert superseded + dropped == len(unanswered), \
-        (superseded, dropped, [round(float(t_in[i]), 3) for i in unanswered][:20])
     # each unanswered command was followed by an answered one within 1 s of wall time (2 s of
     # bag time at rate 2): a governor that kept answering the newest command
     late = [round(float(t_in[i]), 3) for i in unanswered
@@ -134,6 +148,7 @@ def test_session_full_deflection_never_above_the_safe_speed(session_full):
     assert not late, late[:20]
     print(f'session: {len(unanswered)} of 1525 unanswered ({superseded} superseded, '
           f'{dropped} dropped)')
+    # the answers, plus one zero at the command timeout after the last
     assert report['outputs'] - (1525 - len(unanswered)) in (0, 1)
     assert report['limits'] == report['outputs']
     assert report['duration_s'] >= 60.0
@@ -245,13 +260,8 @@ def test_faults_burst_survived(faults):
     burst = list(np.flatnonzero(in_burst))
     outputs = [answered[i] for i in burst if i in answered]
     assert outputs and outputs == sorted(outputs)
-    # every command of the run without an answer is one the node counted: superseded (a newer
-    # one was waiting) or dropped (the full queue's oldest, depth 10); none lost unaccounted
-    final = diagnostics_values(data['path'])[-1][1]
-    superseded, dropped = int(final['commands_superseded']), int(final['commands_dropped'])
-    unanswered = len(cmd_t) - len(answered)
-    assert int(final['commands']) + dropped == len(cmd_t), final
-    assert superseded + dropped == unanswered, (superseded, dropped, unanswered)
+    # every command of the run without an answer is one the node counted
+    _, superseded, dropped = assert_accounted(data, len(cmd_t))
     # the last of the burst is answered, or superseded by a newer command answered within 1 s
     # (a step can wait for a CPU for a tenth of a second on this VM: bench/stall_trace.py)
     assert any(j in answered for j in range(burst[-1], len(cmd_t))
@@ -285,7 +295,11 @@ def test_sqlite3_bag_replays(tmp_path):
     writer.close()
     data, _ = run(str(bag), str(tmp_path / 'rec'), 1.0)
     report = analyse(data)
-    assert report['commands'] == 100 and report['outputs'] >= 100 and report['above_safe'] == 0
+    assert report['above_safe'] == 0
+    # every command answered or counted (a step that waited for a CPU longer than the 40 ms
+    # between two commands supersedes one), plus the zero at the command timeout
+    unanswered, _, _ = assert_accounted(data, 100)
+    assert report['outputs'] - (100 - len(unanswered)) in (0, 1)
     assert np.max(np.abs(data['cmd_out'][:, 0])) > 0.04
 
 
