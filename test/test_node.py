@@ -513,3 +513,27 @@ def test_markers_show_the_zones_the_payload_box_and_the_twists(context):
         probe.executor.remove_node(node)
         probe.destroy()
         node.destroy_node()
+
+
+@pytest.mark.parametrize('shut_down', [True, False])
+def test_a_signal_racing_the_wait_set_is_a_clean_shutdown(monkeypatch, shut_down):
+    # rclpy's signal handler shuts the context down from its own thread; an executor building
+    # its wait set at that moment raises RCLError ("the given context is not valid") instead of
+    # ExternalShutdownException (seen on a fresh-clone run: the governor exited 1 on SIGINT).
+    # main() takes that for the shutdown it is, and only then: with the context still valid,
+    # the error goes out.
+    from rms_rate_governor.ros import node as node_module
+
+    def spin(node):
+        if shut_down:
+            rclpy.shutdown()
+        raise RuntimeError('failed to initialize wait set: the given context is not valid')
+
+    monkeypatch.setattr(node_module.rclpy, 'spin', spin)
+    monkeypatch.setattr(node_module, 'settle_heap', lambda: None)
+    if shut_down:
+        assert node_module.main([]) == 0
+    else:
+        with pytest.raises(RuntimeError, match='context is not valid'):
+            node_module.main([])
+    assert not rclpy.ok()

@@ -537,6 +537,13 @@ def main(args=None):
     except (ParameterError, ModelError) as err:
         print(f'rate_governor: cannot start: {err}', file=sys.stderr)
         code = 1
+    except RuntimeError:
+        # rclpy's signal handler shuts the context down from its own thread; an executor
+        # building its wait set at that moment fails with RCLError (a RuntimeError, "the given
+        # context is not valid") instead of raising ExternalShutdownException. With the context
+        # shut down that is the shutdown asked for; anything else is not.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
