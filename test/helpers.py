@@ -76,12 +76,25 @@ def start_process(argv, env=None):
 
 
 def stop_process(proc, timeout=10.0):
-    """Interrupt a process (SIGINT, as Ctrl-C) and return its exit code."""
+    """
+    Interrupt a process (SIGINT, as Ctrl-C) and return its exit code.
+
+    One that has not ended ``timeout`` after the signal is killed (exit code -9), after its
+    threads' stacks (``py-spy dump``) are printed for the failing test's report: a governor once
+    hung there, and the stack is what tells why.
+    """
     if proc.poll() is None:
         proc.send_signal(2)
         try:
             proc.wait(timeout)
         except subprocess.TimeoutExpired:
+            try:
+                dump = subprocess.run([venv_executable('py-spy'), 'dump', '--pid', str(proc.pid)],
+                                      capture_output=True, text=True, timeout=30, check=False)
+                print(f'pid {proc.pid} still running {timeout:g} s after SIGINT:\n'
+                      f'{dump.stdout}{dump.stderr}')
+            except (OSError, subprocess.TimeoutExpired) as err:
+                print(f'pid {proc.pid} still running {timeout:g} s after SIGINT; py-spy: {err}')
             proc.kill()
             proc.wait()
     return proc.returncode
