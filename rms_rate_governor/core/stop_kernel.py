@@ -413,18 +413,6 @@ def reduced_dynamics(chain, bodies, q, qdot):
 
 
 @numba.njit(cache=True)
-def solve_spd(a, b):
-    """Solve ``a x = b`` for a small symmetric positive definite ``a`` (Cholesky; nan if not)."""
-    n = a.shape[0]
-    low = np.zeros((n, n))
-    if not _cholesky(a, low):
-        return np.full(n, np.nan)
-    x = b.copy()
-    _cholesky_solve(low, x)
-    return x
-
-
-@numba.njit(cache=True)
 def _accelerations(h, c, torque, free):
     """
     Return the accelerations with the free joints driven by ``torque`` and the others held.
