@@ -27,6 +27,13 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- rosdep keys whose installer is pip -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- From pip, as rosdep has no key for them: dask and distributed (rms_brake_sim schedules
+       its runs on dask.distributed, sim/engine.py). docs/testing.md, "The colcon route", gives
+       the pip install line; test/test_dependencies.py checks that it names both. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
