@@ -202,6 +202,16 @@ def test_joint_state_monitor():
     # By stamp: received now but stamped 0.7 s ago.
     assert mon.update(names, positions, 10.1, 10.8) is None
     assert 'stamp is 0.700 s old' in mon.latest(10.8)[1]
+    # A stamp ahead of the node's clock is in the future, not negatively old: 1e7 s ahead was
+    # once logged as "stamp is -9999989.200 s old".
+    assert mon.update(names, positions, 1e7 + 10.8, 10.8) is None
+    assert mon.latest(10.8)[1] == 'joint state stamp is 10000000.000 s in the future ' \
+        '(timeout 0.5 s)'
+    # ahead by less than the timeout is accepted, as behind by less is
+    assert mon.update(names, positions, 1e7 + 10.8, 1e7 + 10.5) is None
+    assert mon.latest(1e7 + 10.5)[1] == ''
+    # the node's own clock going back (a bag replayed from its start on /clock)
+    assert 'the clock went back 2.000 s' in mon.latest(1e7 + 8.5)[1]
 
 
 def chain_governor(joints, **overrides):

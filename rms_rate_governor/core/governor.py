@@ -444,13 +444,19 @@ class JointStateMonitor:
         if self.q is None:
             return None, 'no joint state received yet'
         age = now - self.receipt
-        if abs(age) > self.timeout:
+        if age > self.timeout:
             return None, (f'joint states stale: last received {age:.3f} s ago '
                           f'(timeout {self.timeout:g} s)')
+        if age < -self.timeout:
+            return None, (f'the clock went back {-age:.3f} s since the last joint state was '
+                          f'received (timeout {self.timeout:g} s)')
         if self.stamp is not None:
             stamp_age = now - self.stamp
-            if abs(stamp_age) > self.timeout:
+            if stamp_age > self.timeout:
                 return None, (f'joint state stamp is {stamp_age:.3f} s old '
+                              f'(timeout {self.timeout:g} s)')
+            if stamp_age < -self.timeout:
+                return None, (f'joint state stamp is {-stamp_age:.3f} s in the future '
                               f'(timeout {self.timeout:g} s)')
         return self.q, ''
 
