@@ -36,7 +36,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'rate_governor = rms_rate_governor.ros.node:main',
+            'rate_governor = rms_rate_governor.ros.entry:main',
             'rms_rate_limit = rms_rate_governor.tools.rate_limit:main',
             'rms_governor_demo = rms_rate_governor.tools.demo:main',
             'rms_bag_replay = rms_rate_governor.bags.replay:main',

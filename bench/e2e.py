@@ -49,9 +49,18 @@ def relay_main(args) -> int:
     the latest positions) and each command, and publishes ``~/cmd_out`` and
     ``~/max_safe_twist``, both copies of the command with its stamp.
     """
+    from rms_rate_governor.ros import signals
+
+    signals.install()
+    try:
+        return _relay(signals)
+    except signals.Interrupted:
+        return 0
+
+
+def _relay(signals) -> int:
     import rclpy
     from geometry_msgs.msg import TwistStamped
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
@@ -88,14 +97,16 @@ def relay_main(args) -> int:
             fill(limit, msg.header.stamp, msg.header.frame_id, values)
             self.limit_pub.publish(limit)
 
-    rclpy.init()
-    node = Relay()
+    node = None
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        signals.init()
+        node = Relay()
+        # SIGINT or SIGTERM ends the spin; then this thread alone tears down (as the governor)
+        signals.spin(node)
     finally:
-        node.destroy_node()
+        signals.stopping()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
@@ -179,11 +190,21 @@ def pub_main(args) -> int:
 
 
 def sub_main(args) -> int:
-    """Record (stamp, receive time) [ns] of every output until it goes quiet."""
+    """Record (stamp, receive time) [ns] of every output until it goes quiet, or a signal."""
+    from rms_rate_governor.ros import signals
+
+    signals.install()
+    try:
+        return _sub(args, signals)
+    except signals.Interrupted:
+        return 0
+
+
+def _sub(args, signals) -> int:
     import rclpy
     from geometry_msgs.msg import TwistStamped
 
-    rclpy.init()
+    signals.init()
     node = rclpy.create_node('bench_sub')
     size = args.n + 1000
     stamps = np.zeros(size, dtype=np.int64)
@@ -201,25 +222,51 @@ def sub_main(args) -> int:
     node.create_subscription(TwistStamped, args.topic, on_output, _qos())
     with open(args.ready, 'w') as stream:
         stream.write('ready')
-    last_change, last_count = time.monotonic(), 0
-    while rclpy.ok():
-        rclpy.spin_once(node, timeout_sec=0.1)
-        if count[0] != last_count:
-            last_change, last_count = time.monotonic(), count[0]
-        if count[0] >= size or (count[0] and time.monotonic() - last_change > args.quiet):
-            break
-        if not count[0] and time.monotonic() - last_change > 60.0:
-            break
-    k = min(count[0], len(stamps))
-    np.savez(args.out, stamps=stamps[:k], received=received[:k])
-    node.destroy_node()
-    rclpy.try_shutdown()
+    last = [time.monotonic(), 0]
+
+    def done():
+        if count[0] != last[1]:
+            last[:] = time.monotonic(), count[0]
+        quiet = time.monotonic() - last[0]
+        return count[0] >= size or (count[0] and quiet > args.quiet) or \
+            (not count[0] and quiet > 60.0)
+
+    try:
+        signals.spin(node, poll=0.1, until=done)
+        k = min(count[0], len(stamps))
+        np.savez(args.out, stamps=stamps[:k], received=received[:k])
+    finally:
+        signals.stopping()
+        node.destroy_node()
+        rclpy.try_shutdown()
     return 0
 
 
 def _executable(name: str) -> str:
     path = os.path.join(os.path.dirname(sys.executable), name)
     return path if os.path.exists(path) else name
+
+
+def interrupt(proc, name: str, deadline: float = 2.0) -> None:
+    """
+    SIGINT a process under test and check that it exits 0 within ``deadline`` seconds.
+
+    A process that does not is killed after 10 s more, and the run fails: a bench whose node
+    cannot stop cleanly measures a broken node.
+    """
+    proc.send_signal(2)
+    try:
+        proc.wait(deadline)
+    except subprocess.TimeoutExpired:
+        try:
+            proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise RuntimeError(f'{name} (pid {proc.pid}) did not exit within {deadline:g} s of '
+                           f'SIGINT (exit {proc.returncode})')
+    if proc.returncode != 0:
+        raise RuntimeError(f'{name} (pid {proc.pid}) exited {proc.returncode} on SIGINT')
 
 
 def _rss_kb(pid: int) -> int:
@@ -326,11 +373,7 @@ def run(rate: float, n: int, node: str, rss_after: int = 0, depth: int = 10,
     for observer in observers:
         observer.send_signal(2)
         observer.wait(30)
-    under_test.send_signal(2)
-    try:
-        under_test.wait(10)
-    except subprocess.TimeoutExpired:
-        under_test.kill()
+    interrupt(under_test, f'the {node}')
     for stream in logs.values():
         stream.close()
     with open(pub_out, encoding='utf-8') as stream:

@@ -27,7 +27,6 @@ descriptor). Never run by the tests.
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -133,12 +132,22 @@ def drive_main(args) -> int:
 
 def listen_main(args) -> int:
     """Record (stamp, receive time) of every output and the node's counts on /diagnostics."""
+    from rms_rate_governor.ros import signals
+
+    signals.install()
+    try:
+        return _listen(args, signals)
+    except signals.Interrupted:
+        return 0
+
+
+def _listen(args, signals) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    rclpy.init()
+    signals.init()
     node = rclpy.create_node('soak_listener')
     # the instrument keeps every output (a deep queue), whatever the node under test does
     outputs, diagnostics = [], []
@@ -154,16 +163,17 @@ def listen_main(args) -> int:
                                     int(values['commands_superseded']),
                                     int(values.get('commands_dropped', 0))))
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     with open(args.ready, 'w') as stream:
         stream.write('ready')
-    while not stop:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    np.save(args.outputs, np.array(outputs, dtype=np.int64).reshape(-1, 2))
-    np.save(args.diagnostics, np.array(diagnostics, dtype=np.int64).reshape(-1, 4))
-    node.destroy_node()
-    rclpy.try_shutdown()
+    try:
+        # until SIGINT (the soak's end) or SIGTERM; then this thread alone tears down
+        signals.spin(node, poll=0.1)
+        np.save(args.outputs, np.array(outputs, dtype=np.int64).reshape(-1, 2))
+        np.save(args.diagnostics, np.array(diagnostics, dtype=np.int64).reshape(-1, 4))
+    finally:
+        signals.stopping()
+        node.destroy_node()
+        rclpy.try_shutdown()
     return 0
 
 
@@ -321,10 +331,8 @@ def main(argv=None) -> int:
                   f'{samples[-1][1]:.1f} MB, {samples[-1][2]} descriptors', flush=True)
         time.sleep(min(5.0, max(0.5, remaining)))
     time.sleep(2.0)
-    listener.send_signal(signal.SIGINT)
-    listener.wait(30)
-    governor.send_signal(signal.SIGINT)
-    governor.wait(10)
+    e2e.interrupt(listener, 'the listener')
+    e2e.interrupt(governor, 'the governor')
     log.close()
     if driver.returncode:
         print('soak: the driver failed', file=sys.stderr)

@@ -266,8 +266,7 @@ def replay_main(args) -> int:
         watcher.wait(30)
     for proc, _ in taps.values():
         proc.wait(60)
-    governor.send_signal(signal.SIGINT)
-    governor.wait(10)
+    e2e.interrupt(governor, 'the governor')
     if replay.returncode:
         print(replay_output, file=sys.stderr)
         return 1

@@ -2,6 +2,7 @@
 
 import gc
 import math
+from sys import _getframe as sys_getframe
 import time
 
 from builtin_interfaces.msg import Time
@@ -515,25 +516,129 @@ def test_markers_show_the_zones_the_payload_box_and_the_twists(context):
         node.destroy_node()
 
 
-@pytest.mark.parametrize('shut_down', [True, False])
-def test_a_signal_racing_the_wait_set_is_a_clean_shutdown(monkeypatch, shut_down):
-    # rclpy's signal handler shuts the context down from its own thread; an executor building
-    # its wait set at that moment raises RCLError ("the given context is not valid") instead of
-    # ExternalShutdownException (seen on a fresh-clone run: the governor exited 1 on SIGINT).
-    # main() takes that for the shutdown it is, and only then: with the context still valid,
-    # the error goes out.
+@pytest.fixture
+def own_signals():
+    """Let ``signals`` take SIGINT and SIGTERM in this process, and give them back after."""
+    import signal
+
+    from rms_rate_governor.ros import signals
+
+    before = {s: signal.getsignal(s) for s in signals.SIGNALS}
+    signals.install()
+    try:
+        yield signals
+    finally:
+        signals.stopping()
+        for signum, handler in before.items():
+            signal.signal(signum, handler)
+
+
+def test_a_signal_before_the_spin_interrupts_the_start_up(own_signals):
+    import os
+    import signal
+
+    with pytest.raises(own_signals.Interrupted, match='SIGTERM'):
+        os.kill(os.getpid(), signal.SIGTERM)
+        # the handler runs between two bytecodes of this thread: at the latest in this loop
+        for _ in range(10 ** 6):
+            pass
+    assert own_signals.received() == ['SIGTERM']
+
+
+def test_a_signal_after_the_imports_waits_for_a_safe_point(own_signals):
+    # after the imports a signal is only recorded: the start-up acts on it between its steps
+    # (check(), and the warm-up's stop), never inside a compiled kernel's call
+    import os
+    import signal
+
+    own_signals.imported()
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(10 ** 5):
+        pass
+    assert own_signals.requested() and own_signals.received() == ['SIGINT']
+    with pytest.raises(own_signals.Interrupted, match='SIGINT'):
+        own_signals.check()
+    gov = srms_governor()
+    calls = []
+    gov.step = lambda *a: calls.append(a)
+    gov.warm(stop=lambda: len(calls) >= 2)
+    assert len(calls) == 2
+
+
+def test_numba_code_is_not_interrupted_during_the_imports(own_signals):
+    # numba's compiled wrapper calls Python code (unpickling a namedtuple's class to box a
+    # result) without checking for an error: an exception raised there by a signal handler
+    # made it call a NULL pointer (SIGSEGV, seen in a core dump). So during the imports a
+    # signal that finds numba's code running is looked at again a little later (SIGALRM).
+    import os
+    import signal
+
+    import numba
+
+    numba_code = compile('def run(f):\n    return f()\n',
+                         os.path.join(os.path.dirname(numba.__file__), 'core', 'x.py'), 'exec')
+    scope = {}
+    exec(numba_code, scope)
+    inside = scope['run'](sys_getframe)
+    assert own_signals._in_numba(inside) and not own_signals._in_numba(sys_getframe())
+    own_signals._received.append(signal.SIGINT)
+    try:
+        own_signals._handler(signal.SIGINT, inside)  # deferred: no exception
+        assert signal.getitimer(signal.ITIMER_REAL)[0] > 0.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+    with pytest.raises(own_signals.Interrupted, match='SIGINT'):
+        os.kill(os.getpid(), signal.SIGALRM)
+        for _ in range(10 ** 6):
+            pass
+
+
+@pytest.mark.parametrize('signame', ['SIGINT', 'SIGTERM'])
+def test_a_signal_while_spinning_ends_the_spin_and_nothing_else(context, own_signals, signame):
+    # rclpy's own handlers would shut the context down from their thread at this moment; these
+    # processes take the signal instead: the spin ends between two waits, the context is still
+    # valid (this thread tears it down), and a second signal, while stopping, raises nothing
+    import os
+    import signal
+
+    node = rclpy.create_node('signal_test', context=context)
+    fired = []
+
+    def tick():
+        fired.append(time.monotonic())
+        if len(fired) == 3:
+            os.kill(os.getpid(), getattr(signal, signame))
+
+    node.create_timer(0.01, tick)
+    try:
+        start = time.monotonic()
+        own_signals.spin(node, poll=0.05)
+        assert own_signals.received() == [signame]
+        assert len(fired) >= 3 and context.ok()
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10 ** 5):
+            pass
+        assert own_signals.received() == [signame, 'SIGINT']
+    finally:
+        node.destroy_node()
+    print(f'{signame}: the spin ended {time.monotonic() - fired[2]:.3f} s after the signal '
+          f'({time.monotonic() - start:.3f} s in all)')
+
+
+def test_main_inits_rclpy_without_its_signal_handlers(monkeypatch, own_signals):
+    # the governor's main() spins with signals.spin on a context whose shutdown is its own
+    from rclpy.signals import SignalHandlerOptions
+
     from rms_rate_governor.ros import node as node_module
 
-    def spin(node):
-        if shut_down:
-            rclpy.shutdown()
-        raise RuntimeError('failed to initialize wait set: the given context is not valid')
+    seen = {}
 
-    monkeypatch.setattr(node_module.rclpy, 'spin', spin)
+    def spin(node, **_):
+        seen['context_ok'] = node.context.ok()
+        seen['handlers'] = rclpy.signals.get_current_signal_handlers_options()
+
+    monkeypatch.setattr(node_module.signals, 'spin', spin)
     monkeypatch.setattr(node_module, 'settle_heap', lambda: None)
-    if shut_down:
-        assert node_module.main([]) == 0
-    else:
-        with pytest.raises(RuntimeError, match='context is not valid'):
-            node_module.main([])
+    assert node_module.main([]) == 0
+    assert seen == {'context_ok': True, 'handlers': SignalHandlerOptions.NO}
     assert not rclpy.ok()

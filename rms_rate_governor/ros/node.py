@@ -26,7 +26,6 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
@@ -36,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from . import signals
 from ..core.governor import build_governor, ERROR, Governed, JointStateMonitor, LEVEL_NAMES, OK, \
     STOP_MARGIN_FIELDS, StopMargin, urdf_text, zero
 from ..core.model import ModelError
@@ -114,7 +114,9 @@ class RateGovernorNode(Node):
             self.declare_parameter(spec.name, default, descriptor(spec))
         self.config = build_config(self._current_values())
         self.governor = build_governor(self.config)
-        self.governor.warm()
+        # a signal during the start-up ends the warm-up between two of its commands (main()
+        # then stops before spinning): the kernels' calls are not interrupted
+        self.governor.warm(stop=signals.requested)
         self._last_log = {}
         self.monitor = JointStateMonitor(self.config.joint_names,
                                          self.config.joint_state_timeout)
@@ -524,27 +526,36 @@ def settle_heap() -> None:
 
 
 def main(args=None):
-    """Run the rate governor node."""
-    rclpy.init(args=args)
+    """
+    Run the rate governor node; exit 0 on SIGINT or SIGTERM, at whatever moment it comes.
+
+    The signals are taken by :mod:`.signals` (the ``rate_governor`` executable installs them
+    before its imports, :mod:`.entry`): before the node spins a signal ends the start-up at the
+    next of its steps (never inside a compiled kernel's call), while it spins the spin ends,
+    and then this thread alone destroys the node and shuts rclpy down.
+    """
+    if not signals.installed():
+        signals.install()
+    signals.imported()
     node = None
     code = 0
     try:
+        signals.check()
+        signals.init(args=args)
         node = RateGovernorNode()
+        signals.check()
         settle_heap()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        signals.check()
+        signals.spin(node)
+        if signals.received():
+            node.get_logger().info(f'{signals.received()[0]}: stopping')
+    except signals.Interrupted as why:
+        print(f'rate_governor: {why} during start-up: stopping', file=sys.stderr)
     except (ParameterError, ModelError) as err:
         print(f'rate_governor: cannot start: {err}', file=sys.stderr)
         code = 1
-    except RuntimeError:
-        # rclpy's signal handler shuts the context down from its own thread; an executor
-        # building its wait set at that moment fails with RCLError (a RuntimeError, "the given
-        # context is not valid") instead of raising ExternalShutdownException. With the context
-        # shut down that is the shutdown asked for; anything else is not.
-        if rclpy.ok():
-            raise
     finally:
+        signals.stopping()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,0 +1,29 @@
+"""
+The ``rate_governor`` executable: SIGINT and SIGTERM taken first, then the node's imports.
+
+The node's module imports numpy, numba, pinocchio and rclpy, seconds of start-up on a busy
+machine. The signals are taken before them (:mod:`.signals`), so Ctrl-C at any moment of the
+start-up ends the process with exit 0 instead of a traceback.
+
+Layer: ros.
+"""
+
+import sys
+
+from . import signals
+
+
+def main(args=None) -> int:
+    """Take the signals, import the node and run it."""
+    signals.install()
+    try:
+        from .node import main as node_main
+        signals.imported()
+        return node_main(args)
+    except signals.Interrupted as why:
+        print(f'rate_governor: {why} during start-up: stopping', file=sys.stderr)
+        return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
