@@ -74,6 +74,8 @@ class Probe:
         self.positions_override = None
         self.velocities = None
         self.stamp_offset = 0.0
+        # the stamp [s] of every joint state published, in order
+        self.joint_stamps = []
         self.node.create_timer(0.04, self._publish_joints)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -112,6 +114,7 @@ class Probe:
         if self.velocities is not None:
             msg.velocity = [float(x) for x in self.velocities]
         self.js_pub.publish(msg)
+        self.joint_stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
 
     def spin_for(self, seconds):
         """Spin the probe for ``seconds``."""

@@ -146,13 +146,27 @@ def diagnostics_values(bag: str):
 
     The times count from the bag's first message, as :func:`report.load` counts them.
     """
+    return [(t, values) for t, _, _, values in diagnostics_stamped(bag)]
+
+
+def diagnostics_stamped(bag: str):
+    """
+    Return ``(bag time, stamp, level, {key: value})`` of every /diagnostics status of a run.
+
+    The bag time [s] is the recording's, the stamp [s] the node's clock at publication; both
+    count from the bag's first message, as :func:`report.load` counts them.
+    """
     from rms_rate_governor.bags.rosbag import deserialize, read_bag
 
     out, start = [], None
     for message in read_bag(bag):
         start = message.timestamp if start is None else start
         if message.topic == '/diagnostics':
-            for status in deserialize(message).status:
-                out.append(((message.timestamp - start) * 1e-9,
+            array = deserialize(message)
+            stamp = (array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec -
+                     start) * 1e-9
+            for status in array.status:
+                level = status.level[0] if isinstance(status.level, bytes) else status.level
+                out.append(((message.timestamp - start) * 1e-9, stamp, int(level),
                             {kv.key: kv.value for kv in status.values}))
     return out

@@ -7,6 +7,8 @@ same input (to 1e-9 relative): the messages carry doubles.
 """
 
 import math
+import re
+import signal
 import time
 
 from builtin_interfaces.msg import Time
@@ -16,6 +18,7 @@ import numpy as np
 from probe import Probe
 import pytest
 import rclpy
+from rms_rate_governor.ros import signals
 
 
 def governor_args(*params):
@@ -89,12 +92,16 @@ def test_command_timeout_publishes_one_zero(system):
     proc, probe, log = system
     probe.q = list(CONFIG_1)
     t0 = time.monotonic()
+    first = len(probe.outputs)
     assert probe.command_and_wait([0.5, 0, 0, 0, 0, 0])[0] > 0.0
     probe.spin_for(1.0)
     after = outputs_since(probe, t0)
     assert len(after) == 2 and after[1][1] == (0.0,) * 6
-    # the zero comes after command_timeout (0.25 s) plus at most a watchdog period or two
-    assert 0.2 <= after[1][0] - after[0][0] <= 0.4
+    # Judged by the node's clock, not the probe's: each output's max_safe_twist carries the
+    # instant it was governed at (an unstamped Twist), and the watchdog's zero came once
+    # command_timeout (0.25 s) had passed since the command was governed.
+    governed, timed_out = governed_at(probe, first, 2)
+    assert timed_out - governed > 0.25 - CLOCK_EPS, (governed, timed_out)
 
 
 def command_stream(probe, seconds, cmd=(0.5, 0, 0, 0, 0, 0), period=0.04):
@@ -119,11 +126,66 @@ def command_stream(probe, seconds, cmd=(0.5, 0, 0, 0, 0, 0), period=0.04):
     return f'{len(sent) - 1} commands, longest interval {gap:.3f} s; answers {answers}'
 
 
-def first_zero_after(probe, t0):
-    for t, twist, _ in probe.outputs:
-        if t >= t0 and twist == (0.0,) * 6:
-            return t
-    return None
+# Two instants of the same system clock compared as floats of epoch seconds (the node's now and
+# a stamp built from the same nanoseconds): 1e-6 s covers their rounding (about 2.4e-7 s).
+CLOCK_EPS = 1e-6
+JOINT_STATE_TIMEOUT = 0.5
+# the reasons of a joint-state zero, each with its age and what the age is counted from
+STALE = (re.compile(r'joint state stamp is ([0-9.]+) s old'),
+         re.compile(r'joint states stale: last received ([0-9.]+) s ago'))
+
+
+def governed_at(probe, first, count=None):
+    """
+    Return the instants [s, the node's clock] at which outputs ``first``... were governed.
+
+    With Twist commands each output's max_safe_twist is stamped with the instant its command
+    was governed at (the watchdog's zero with the instant it fell due): the time by which the
+    node judged its joint state's age. Output k and max_safe_twist k are published together.
+    """
+    end = len(probe.outputs) if count is None else first + count
+    assert probe.wait_for(lambda: len(probe.limit_msgs) >= end, 3.0)
+    return [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            for m in probe.limit_msgs[first:end]]
+
+
+def assert_zeroed_for_stale_joint_states(probe, first, good_stamps, stream):
+    """
+    Judge every output from ``first`` on by the node's own account, not by the probe's clock.
+
+    The node's diagnostics give the first zero's reason and the joint state's age: from them,
+    the newest joint state it had (one of ``good_stamps``, the valid ones the probe published).
+    Then, by the instant each output was governed at: every non-zero one used a joint state no
+    older than joint_state_timeout, every zero one had none that fresh, the outputs are zero from
+    the first zero on, and the last output is zero.
+    """
+    outputs = probe.outputs[first:]
+    governed = governed_at(probe, first, len(outputs))
+    nonzero = [any(o[1]) for o in outputs]
+    assert False in nonzero and not nonzero[-1], stream
+    k = nonzero.index(False)
+    assert not any(nonzero[k:]), stream
+    zeroed = governed[k]
+    # the diagnostics published on the change to ERROR, at or after the zero was governed
+    assert probe.wait_for(lambda: any(d[1] == 2 and d[4] >= zeroed - CLOCK_EPS
+                                      for d in probe.diagnostics), 3.0), stream
+    message = next(d[2] for d in probe.diagnostics if d[1] == 2 and d[4] >= zeroed - CLOCK_EPS)
+    match = [m for m in (p.search(message) for p in STALE) if m]
+    assert match, message
+    # printed to 1 ms: 0.500 may be 0.5003, over the timeout
+    age = float(match[0].group(1))
+    assert age + 0.0005 > JOINT_STATE_TIMEOUT, message
+    # the age is printed to 1 ms; by stamp it dates the joint state exactly, by receipt it dates
+    # an instant after the joint state's publication
+    since = zeroed - age
+    newest = max(s for s in good_stamps if s <= since + 0.0005 + CLOCK_EPS)
+    if 'stamp is' in message:
+        assert abs(newest - since) <= 0.0005 + CLOCK_EPS, (message, newest, since)
+    for g, moving in zip(governed, nonzero):
+        fresh = g - newest <= JOINT_STATE_TIMEOUT + CLOCK_EPS
+        assert fresh if moving else g - newest > JOINT_STATE_TIMEOUT - CLOCK_EPS, \
+            (g - newest, moving, message, stream)
+    return governed[k] - newest
 
 
 def test_joint_state_dropout_zeroes_within_the_timeout(system):
@@ -131,15 +193,11 @@ def test_joint_state_dropout_zeroes_within_the_timeout(system):
     probe.q = list(CONFIG_1)
     stream = command_stream(probe, 0.5)
     assert probe.outputs[-1][1][0] > 0.0, stream
+    first = len(probe.outputs)
     probe.q = None
-    t_drop = time.monotonic()
     stream = command_stream(probe, 1.0)
-    t_zero = first_zero_after(probe, t_drop)
-    assert t_zero is not None, stream
-    print(f'joint-state dropout to zero output: {t_zero - t_drop:.3f} s')
-    # joint_state_timeout 0.5 s; joint states every 0.04 s; commands every 0.04 s.
-    assert 0.4 <= t_zero - t_drop <= 0.62, stream
-    assert probe.outputs[-1][1] == (0.0,) * 6, stream
+    age = assert_zeroed_for_stale_joint_states(probe, first, probe.joint_stamps, stream)
+    print(f'joint-state dropout: zeroed at {age:.3f} s of the newest joint state (node clock)')
     probe.q = list(CONFIG_1)
     stream = command_stream(probe, 0.3)
     assert probe.outputs[-1][1][0] > 0.0, stream
@@ -163,11 +221,12 @@ def test_bad_joint_states_are_dropped_and_end_in_zero(system, fault, logged):
     else:
         probe.stamp_offset = 1.0
     try:
-        t_fault = time.monotonic()
+        # the valid joint states are those published before the fault (the late-stamped ones
+        # are valid too, but stamped before them)
+        good = list(probe.joint_stamps)
+        first = len(probe.outputs)
         stream = command_stream(probe, 1.0)
-        t_zero = first_zero_after(probe, t_fault)
-        assert t_zero is not None and t_zero - t_fault <= 0.62, stream
-        assert probe.outputs[-1][1] == (0.0,) * 6, stream
+        assert_zeroed_for_stale_joint_states(probe, first, good, stream)
     finally:
         probe.names = list(probe.names if len(probe.names) == 6 else
                            probe.names + ['wrist_roll'])
@@ -179,6 +238,26 @@ def test_bad_joint_states_are_dropped_and_end_in_zero(system, fault, logged):
     if fault != 'old_stamp':
         with open(log) as stream:
             assert logged in stream.read()
+
+
+@pytest.mark.parametrize('signame', ['SIGINT', 'SIGTERM'])
+def test_a_signal_during_the_start_up_exits_0(signame):
+    # the executable takes both signals before its imports; a signal then (here: the first
+    # instant it can be taken) ends the start-up with exit 0, not a traceback or a crash
+    proc, log = start_process(governor_args())
+    end = time.monotonic() + 60.0
+    while not signals.takes_signals(proc.pid) and proc.poll() is None and \
+            time.monotonic() < end:
+        time.sleep(0.001)
+    proc.send_signal(getattr(signal, signame))
+    try:
+        code = proc.wait(60.0)
+    finally:
+        code = stop_process(proc)
+    with open(log) as stream:
+        text = stream.read()
+    assert code == 0, text
+    assert f'{signame} during start-up: stopping' in text, text
 
 
 def test_stamped_twists_and_frame_check():

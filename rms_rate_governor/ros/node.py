@@ -327,7 +327,8 @@ class RateGovernorNode(Node):
         twist = msg.twist if self.config.stamped else msg
         command = (twist.linear.x, twist.linear.y, twist.linear.z,
                    twist.angular.x, twist.angular.y, twist.angular.z)
-        now = self._now()
+        clock = self.get_clock().now()
+        now = clock.nanoseconds * 1e-9
         self.last_command_time = now
         self.timed_out = False
         if self.config.stamped and msg.header.frame_id and \
@@ -340,9 +341,11 @@ class RateGovernorNode(Node):
             result = self.governor.step(q, command, why)
             self.step_ms_last = (time.perf_counter() - start) * 1e3
             self.step_ms_max = max(self.step_ms_max, self.step_ms_last)
+        # the command's stamp, or the instant it was governed at: the time the joint state's
+        # age was judged by, so that a recording shows which state each output could use
         stamp = msg.header.stamp if self.config.stamped else None
         self._publish(result, stamp if stamp is not None and (stamp.sec or stamp.nanosec)
-                      else None)
+                      else clock.to_msg())
 
     def _monitor_motion(self) -> None:
         """
@@ -429,16 +432,18 @@ class RateGovernorNode(Node):
         """
         if self.timed_out or self.last_command_time is None:
             return
-        if self._now() - self.last_command_time > self.config.command_timeout:
+        clock = self.get_clock().now()
+        if clock.nanoseconds * 1e-9 - self.last_command_time > self.config.command_timeout:
             waiting = self._take_command()
             if waiting is not None:
                 self._on_command(*waiting)
                 return
             self.timed_out = True
-            self._publish(zero(OK, f'no command for {self.config.command_timeout:g} s'))
+            self._publish(zero(OK, f'no command for {self.config.command_timeout:g} s'),
+                          clock.to_msg())
 
     def _publish(self, result: Governed, stamp=None) -> None:
-        """Publish an output and its limit, stamped with the command's stamp or now."""
+        """Publish an output and its limit, stamped with the command's stamp or the given time."""
         if stamp is None:
             stamp = self.get_clock().now().to_msg()
         out = self.msg_type()
