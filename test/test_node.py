@@ -355,21 +355,44 @@ def test_a_command_waiting_when_the_timeout_fires_is_governed_not_zeroed(context
 
 
 def test_the_settled_heap_is_out_of_the_collectors_way(context):
-    # what exists once the node is warm is frozen: a full collection then walks only what came
-    # after (the node's main() does this before it spins)
-    node = make_node(context)
+    # What exists once the node is warm is frozen, so a full collection walks only what came
+    # after (the node's main() settles the heap before it spins). What matters: nearly all of
+    # the warm heap is frozen, and a session of governed commands leaves the collector little
+    # to walk and frees next to nothing of the frozen heap. Reference counting can still free
+    # frozen objects (a full collection once lowered 535,499 frozen to 535,497), so the frozen
+    # count is not compared exactly.
+    node = make_node(context, mode='proportional')
+    probe = None
     try:
         settle_heap()
-        frozen = gc.get_freeze_count()
-        assert frozen > 50000, frozen
+        frozen, unfrozen = gc.get_freeze_count(), len(gc.get_objects())
+        assert frozen > 50000 and unfrozen <= 0.001 * frozen, (frozen, unfrozen)
+        probe = Probe(context)
+        probe.executor.add_node(node)
+        warm = gc.get_freeze_count()
+        probe.q = list(CONFIG_1)
+        assert probe.wait_governing()
+        answers = [probe.command_and_wait([0.5 * (k % 5) / 4, 0, 0, 0, 0, 0.01])
+                   for k in range(60)]
+        assert all(a is not None for a in answers) and node.commands >= 60
+        left = len(gc.get_objects())
         start = time.perf_counter()
-        gc.collect()
-        assert gc.get_freeze_count() == frozen
+        collected = gc.collect()
+        seconds = time.perf_counter() - start
+        after = gc.get_freeze_count()
+        # a session's leftovers are small next to the frozen heap: under 2 %
+        assert left <= 0.02 * warm, (left, warm)
+        # and the frozen heap is kept: at least 99.9 % of it after the session's collection
+        assert after >= 0.999 * warm, (after, warm)
     finally:
+        if probe is not None:
+            probe.executor.remove_node(node)
+            probe.destroy()
         gc.unfreeze()
         node.destroy_node()
-    print(f'frozen {frozen} objects; a full collection then took '
-          f'{(time.perf_counter() - start) * 1e3:.1f} ms')
+    print(f'frozen {warm} objects ({frozen} by the node); after 60 commands {left} unfrozen, '
+          f'{collected} collected, {warm - after} frozen freed; the full collection took '
+          f'{seconds * 1e3:.1f} ms')
 
 
 def test_the_motion_monitor_reports_a_motion_that_overshoots(context):
