@@ -95,9 +95,9 @@ def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, dead
         # starting and no program of its can answer a signal
         while not signals.takes_signals(proc.pid) and proc.poll() is None:
             time.sleep(0.001)
-        wait = rng.uniform(0.0, 4.0)
+        wait = rng.uniform(0.0, 3.0)
     else:
-        wait = rng.uniform(4.0, 10.0)
+        wait = rng.uniform(3.5, 7.0)
     time.sleep(wait)
     if phase == 'after':
         replay.send_signal(signal.SIGINT)
@@ -107,6 +107,9 @@ def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, dead
             replay.kill()
             replay.wait()
         time.sleep(rng.uniform(0.0, 1.5))
+    with open(log_path) as stream:
+        # the node logs this line once it is built, just before it spins
+        spinning = 'governing [' in stream.read() if node == 'governor' else None
     sent = time.monotonic()
     proc.send_signal(signum)
     hung, dump = False, ''
@@ -135,7 +138,7 @@ def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, dead
         text = stream.read()
     result = {'run': k, 'node': node, 'phase': phase, 'signal': signal.Signals(signum).name,
               'after_start_s': round(wait, 3), 'exit': proc.returncode,
-              'exit_s': round(seconds, 3), 'hung': hung}
+              'exit_s': round(seconds, 3), 'hung': hung, 'built': spinning}
     if hung or proc.returncode != 0:
         result.update(log_tail=text[-4000:], stacks=dump, scratch=scratch)
     return result
@@ -194,6 +197,16 @@ def main(argv=None) -> int:
     print(f'{len(results)} runs in {time.monotonic() - began:.0f} s, load {min(loads):.2f} to '
           f'{max(loads):.2f}: {sum(r["hung"] for r in results)} hung, '
           f'{sum(r["exit"] != 0 for r in results)} exited non-zero; slowest exit {worst:.3f} s')
+    for node in sorted({r['node'] for r in results}):
+        mine = [r for r in results if r['node'] == node]
+        exits = sorted(r['exit_s'] for r in mine)
+        line = (f'  {node}: {len(mine)} runs, exit median {exits[len(exits) // 2]:.3f} s, '
+                f'max {exits[-1]:.3f} s')
+        for phase in PHASES:
+            line += f', {phase} {sum(r["phase"] == phase for r in mine)}'
+        if node == 'governor':
+            line += f' (signalled before the node was built: {sum(not r["built"] for r in mine)})'
+        print(line)
     return 1 if bad else 0
 
 
