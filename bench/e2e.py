@@ -54,7 +54,9 @@ def relay_main(args) -> int:
     signals.install()
     try:
         return _relay(signals)
-    except signals.Interrupted:
+    except Exception as err:  # what a signal interrupts can raise anything
+        if not signals.caused(err):
+            raise
         return 0
 
 
@@ -196,7 +198,9 @@ def sub_main(args) -> int:
     signals.install()
     try:
         return _sub(args, signals)
-    except signals.Interrupted:
+    except Exception as err:  # what a signal interrupts can raise anything
+        if not signals.caused(err):
+            raise
         return 0
 
 

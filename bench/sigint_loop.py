@@ -76,6 +76,17 @@ def _busy(stop):
             pass
 
 
+def _end(replay) -> None:
+    """Stop the replay (SIGINT, then a kill after 10 s) if it still runs."""
+    if replay.poll() is None:
+        replay.send_signal(signal.SIGINT)
+        try:
+            replay.wait(10)
+        except subprocess.TimeoutExpired:
+            replay.kill()
+            replay.wait()
+
+
 def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, deadline: float,
             env: dict, scratch_root: str) -> dict:
     """Start, traffic, signal; return what happened."""
@@ -100,12 +111,7 @@ def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, dead
         wait = rng.uniform(3.5, 7.0)
     time.sleep(wait)
     if phase == 'after':
-        replay.send_signal(signal.SIGINT)
-        try:
-            replay.wait(10)
-        except subprocess.TimeoutExpired:
-            replay.kill()
-            replay.wait()
+        _end(replay)
         time.sleep(rng.uniform(0.0, 1.5))
     with open(log_path) as stream:
         # the node logs this line once it is built, just before it spins
@@ -127,13 +133,7 @@ def one_run(k: int, node: str, phase: str, signum: int, rng: random.Random, dead
             proc.kill()
             proc.wait()
     seconds = time.monotonic() - sent
-    if replay.poll() is None:
-        replay.send_signal(signal.SIGINT)
-        try:
-            replay.wait(10)
-        except subprocess.TimeoutExpired:
-            replay.kill()
-            replay.wait()
+    _end(replay)
     with open(log_path) as stream:
         text = stream.read()
     result = {'run': k, 'node': node, 'phase': phase, 'signal': signal.Signals(signum).name,

@@ -137,7 +137,9 @@ def listen_main(args) -> int:
     signals.install()
     try:
         return _listen(args, signals)
-    except signals.Interrupted:
+    except Exception as err:  # what a signal interrupts can raise anything
+        if not signals.caused(err):
+            raise
         return 0
 
 

@@ -203,7 +203,7 @@ def test_joint_state_monitor():
     assert mon.update(names, positions, 10.1, 10.8) is None
     assert 'stamp is 0.700 s old' in mon.latest(10.8)[1]
     # A stamp ahead of the node's clock is in the future, not negatively old: 1e7 s ahead was
-    # once logged as "stamp is -9999989.200 s old".
+    # logged with a negative age, "stamp is -10000000.000 s old".
     assert mon.update(names, positions, 1e7 + 10.8, 10.8) is None
     assert mon.latest(10.8)[1] == 'joint state stamp is 10000000.000 s in the future ' \
         '(timeout 0.5 s)'

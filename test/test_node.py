@@ -571,42 +571,72 @@ def test_a_signal_before_the_spin_interrupts_the_start_up(own_signals):
     assert own_signals.received() == ['SIGTERM']
 
 
-def test_a_signal_after_the_imports_waits_for_a_safe_point(own_signals):
-    # after the imports a signal is only recorded: the start-up acts on it between its steps
-    # (check(), and the warm-up's stop), never inside a compiled kernel's call
-    import os
-    import signal
+# A namedtuple returned by a compiled function: numba's wrapper boxes it by unpickling its class
+# in Python (numba.core.serialize._numba_unpickle) and calls the result without checking it. The
+# profile hook sends SIGINT as that Python code starts, so the handler runs inside it.
+SIGNAL_IN_THE_WRAPPER = """
+import collections, os, signal, sys, time
+import numba
+if sys.argv[1] == 'ours':
+    from rms_rate_governor.ros import signals
+    signals.install()
+Pair = collections.namedtuple('Pair', 'a b')
 
-    own_signals.imported()
-    os.kill(os.getpid(), signal.SIGINT)
-    for _ in range(10 ** 5):
-        pass
-    assert own_signals.requested() and own_signals.received() == ['SIGINT']
-    with pytest.raises(own_signals.Interrupted, match='SIGINT'):
-        own_signals.check()
-    gov = srms_governor()
-    calls = []
-    gov.step = lambda *a: calls.append(a)
-    gov.warm(stop=lambda: len(calls) >= 2)
-    assert len(calls) == 2
+@numba.njit
+def make(x):
+    return Pair(x, x + 1.0)
+
+make(1.0)
+
+def profile(frame, event, arg):
+    if event == 'call' and frame.f_code.co_name == '_numba_unpickle':
+        sys.setprofile(None)
+        os.kill(os.getpid(), signal.SIGINT)
+
+sys.setprofile(profile)
+try:
+    print('returned', make(2.0), flush=True)
+    time.sleep(0.5)
+except BaseException as err:
+    print('raised', type(err).__name__, flush=True)
+"""
 
 
-def test_numba_code_is_not_interrupted_during_the_imports(own_signals):
-    # numba's compiled wrapper calls Python code (unpickling a namedtuple's class to box a
-    # result) without checking for an error: an exception raised there by a signal handler
-    # made it call a NULL pointer (SIGSEGV, seen in a core dump). So during the imports a
-    # signal that finds numba's code running is looked at again a little later (SIGALRM).
+def test_a_signal_inside_a_kernels_wrapper_waits_until_it_returns(tmp_path):
+    # Python's own SIGINT handler raises KeyboardInterrupt inside the wrapper's Python code, and
+    # the wrapper then calls a NULL pointer: the process dies (SIGSEGV, as in a core dump of a
+    # governor signalled under load). The start-up's handler looks again 10 ms later (SIGALRM),
+    # once the call has returned, and then ends the start-up.
+    import subprocess
+    import sys
+
+    script = tmp_path / 'signal_in_the_wrapper.py'
+    script.write_text(SIGNAL_IN_THE_WRAPPER)
+    runs = {mode: subprocess.run([sys.executable, str(script), mode], capture_output=True,
+                                 text=True, timeout=120) for mode in ('default', 'ours')}
+    default, ours = runs['default'], runs['ours']
+    assert default.returncode != 0 and 'returned' not in default.stdout, default
+    assert ours.returncode == 0, ours
+    assert ours.stdout.splitlines() == ['returned Pair(a=2.0, b=3.0)', 'raised Interrupted'], \
+        ours
+    print(f'default handler: exit {default.returncode}; ours: exit 0, {ours.stdout!r}')
+
+
+def test_code_a_wrapper_calls_is_recognised(own_signals):
+    # the frames the handler must not raise in: numba's unpickling of a class (and what it
+    # calls) and code built by eval (a namedtuple's __new__); any other frame it may
     import os
     import signal
 
     import numba
 
-    numba_code = compile('def run(f):\n    return f()\n',
-                         os.path.join(os.path.dirname(numba.__file__), 'core', 'x.py'), 'exec')
+    serialize = os.path.join(os.path.dirname(numba.__file__), 'core', 'serialize.py')
     scope = {}
-    exec(numba_code, scope)
-    inside = scope['run'](sys_getframe)
-    assert own_signals._in_numba(inside) and not own_signals._in_numba(sys_getframe())
+    exec(compile('def _numba_unpickle(f):\n    return f()\n', serialize, 'exec'), scope)
+    inside = scope['_numba_unpickle'](sys_getframe)
+    built = eval('(lambda f: f())', {})(sys_getframe)
+    assert own_signals._unchecked(inside) and own_signals._unchecked(built)
+    assert not own_signals._unchecked(sys_getframe())
     own_signals._received.append(signal.SIGINT)
     try:
         own_signals._handler(signal.SIGINT, inside)  # deferred: no exception
@@ -614,9 +644,22 @@ def test_numba_code_is_not_interrupted_during_the_imports(own_signals):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
     with pytest.raises(own_signals.Interrupted, match='SIGINT'):
-        os.kill(os.getpid(), signal.SIGALRM)
-        for _ in range(10 ** 6):
-            pass
+        own_signals._handler(signal.SIGALRM, sys_getframe())
+
+
+def test_an_error_raised_while_a_signal_is_taken_ends_the_start_up(own_signals):
+    # C code that gets the Interrupted from Python code may raise its own error: numpy's C
+    # extension, interrupted while it imported datetime, raised ImportError (exit 1, in the
+    # loop of bench/sigint_loop.py); with a signal taken in the start-up that is the signal's
+    import signal
+
+    failure = ImportError('Importing the numpy C-extensions failed.')
+    assert not own_signals.caused(failure)
+    assert own_signals.caused(own_signals.Interrupted('SIGINT'))
+    own_signals._received.append(signal.SIGINT)
+    assert own_signals.caused(failure)
+    own_signals.stopping()
+    assert not own_signals.caused(failure)
 
 
 @pytest.mark.parametrize('signame', ['SIGINT', 'SIGTERM'])

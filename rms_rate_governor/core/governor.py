@@ -192,23 +192,18 @@ class Governor:
             self._law, self._paper, self._settings_for = law_of(cfg), paper_inputs(cfg), cfg
         return self._law, self._paper
 
-    def warm(self, stop=None) -> None:
+    def warm(self) -> None:
         """
         Govern a few commands so that the compiled kernels are loaded before the first real one.
 
         numba loads each kernel from its cache on first call (tens of ms each), and compiles it
         if the cache is cold (seconds); a node calls this before it subscribes.
-
-        :param stop: when given, called before each command; once it returns true the warm-up
-            ends (a node whose start-up is interrupted)
         """
         lower = np.where(np.isfinite(self.arm.lower), self.arm.lower, -math.pi)
         upper = np.where(np.isfinite(self.arm.upper), self.arm.upper, math.pi)
         for q in (np.clip(np.zeros(self.arm.n), lower, upper), 0.5 * (lower + upper),
                   lower + 0.3 * (upper - lower)):
             for command in ((0.01, 0.0, 0.0, 0.0, 0.0, 0.0), (0.01, 0.005, 0.0, 0.0, 0.002, 0.0)):
-                if stop is not None and stop():
-                    return
                 self.step(q, command)
 
     def allowed(self, state: ArmState, jinv: np.ndarray, direction: np.ndarray) -> Allowed:

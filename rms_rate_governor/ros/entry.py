@@ -8,6 +8,7 @@ start-up ends the process with exit 0 instead of a traceback.
 Layer: ros.
 """
 
+import gc
 import sys
 
 from . import signals
@@ -18,10 +19,14 @@ def main(args=None) -> int:
     signals.install()
     try:
         from .node import main as node_main
-        signals.imported()
         return node_main(args)
-    except signals.Interrupted as why:
-        print(f'rate_governor: {why} during start-up: stopping', file=sys.stderr)
+    except Exception as err:  # an interrupted import can raise anything
+        if not signals.caused(err):
+            raise
+        print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
+              file=sys.stderr)
+        # the interpreter's exit would walk the heap (node.main says why)
+        gc.freeze()
         return 0
 
 

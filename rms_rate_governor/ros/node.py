@@ -114,9 +114,7 @@ class RateGovernorNode(Node):
             self.declare_parameter(spec.name, default, descriptor(spec))
         self.config = build_config(self._current_values())
         self.governor = build_governor(self.config)
-        # a signal during the start-up ends the warm-up between two of its commands (main()
-        # then stops before spinning): the kernels' calls are not interrupted
-        self.governor.warm(stop=signals.requested)
+        self.governor.warm()
         self._last_log = {}
         self.monitor = JointStateMonitor(self.config.joint_names,
                                          self.config.joint_state_timeout)
@@ -535,35 +533,40 @@ def main(args=None):
     Run the rate governor node; exit 0 on SIGINT or SIGTERM, at whatever moment it comes.
 
     The signals are taken by :mod:`.signals` (the ``rate_governor`` executable installs them
-    before its imports, :mod:`.entry`): before the node spins a signal ends the start-up at the
-    next of its steps (never inside a compiled kernel's call), while it spins the spin ends,
-    and then this thread alone destroys the node and shuts rclpy down.
+    before its imports, :mod:`.entry`): before the node spins a signal ends the start-up (but
+    never inside the Python code a compiled kernel's wrapper calls), while it spins the spin
+    ends, and then this thread alone destroys the node and shuts rclpy down.
     """
     if not signals.installed():
         signals.install()
-    signals.imported()
     node = None
     code = 0
     try:
-        signals.check()
         signals.init(args=args)
         node = RateGovernorNode()
-        signals.check()
         settle_heap()
-        signals.check()
         signals.spin(node)
         if signals.received():
             node.get_logger().info(f'{signals.received()[0]}: stopping')
-    except signals.Interrupted as why:
-        print(f'rate_governor: {why} during start-up: stopping', file=sys.stderr)
-    except (ParameterError, ModelError) as err:
-        print(f'rate_governor: cannot start: {err}', file=sys.stderr)
-        code = 1
+    except Exception as err:  # what a signal interrupts can raise anything
+        if signals.caused(err):
+            print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
+                  file=sys.stderr)
+        elif isinstance(err, (ParameterError, ModelError)):
+            print(f'rate_governor: cannot start: {err}', file=sys.stderr)
+            code = 1
+        else:
+            raise
     finally:
         signals.stopping()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        # The interpreter's exit collects the heap's cycles: over 300,000 objects once numba,
+        # pinocchio and rclpy are loaded, up to 3 s on a loaded 2-core machine (py-spy: the
+        # main thread in gc_collect_main, no Python frame left), when the start-up was
+        # interrupted before settle_heap. Frozen, the heap is not walked.
+        gc.freeze()
     return code
 
 

@@ -16,11 +16,10 @@ Two defaults make a signal dangerous to these processes, and both are replaced h
 So these processes take the signals themselves (:func:`install`) and initialise rclpy without
 its handlers (:func:`init`). What a signal does depends on the phase it comes in:
 
-- ``imports`` (from :func:`install` until :func:`imported`): it raises :class:`Interrupted`
-  at once, unless numba's Python code is running (a SIGALRM then looks again every
-  :data:`RETRY` until it is not);
-- ``start-up`` (building the node, loading and warming the kernels): it is recorded, and the
-  start-up looks for it between its steps (:func:`check`, :func:`requested`);
+- ``start-up`` (from :func:`install` until the node spins: the imports, the model, loading and
+  warming the compiled kernels, DDS entities): it raises :class:`Interrupted` at once, unless
+  the Python code running is code that a compiled kernel's wrapper called (:func:`_unchecked`);
+  then a SIGALRM looks again every :data:`RETRY` until it is not;
 - ``spinning`` (:func:`spin`): it is recorded; the spin waits at most :data:`POLL` at a time
   and ends at the next wake-up, after the callback in progress, if any;
 - ``stopping`` (:func:`stopping`: the node being destroyed): it is recorded.
@@ -34,7 +33,6 @@ Layer: ros.
 
 import os
 import signal
-import sys
 from typing import List
 
 # The longest a spin waits before it looks for a signal [s]: a signal is taken between two
@@ -42,26 +40,34 @@ from typing import List
 # progress).
 POLL = 0.05
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-# How soon a signal deferred during the imports (numba's code was running) is looked at again [s]
+# How soon a signal that came while a kernel's wrapper ran Python code is looked at again [s]
 RETRY = 0.01
-PHASES = ('imports', 'start-up', 'spinning', 'stopping')
+PHASES = ('start-up', 'spinning', 'stopping')
 
 _received: List[int] = []
-_phase = ['imports']
+_phase = ['start-up']
+_SERIALIZE = os.path.join('numba', 'core', 'serialize.py')
 
 
 class Interrupted(Exception):
     """A signal came before the node spun: the start-up ends."""
 
 
-def _in_numba(frame) -> bool:
-    """Return whether ``frame`` or one of its callers is numba's Python code."""
-    numba = sys.modules.get('numba')
-    if numba is None or not getattr(numba, '__file__', None):
-        return False
-    root = os.path.dirname(numba.__file__) + os.sep
+def _unchecked(frame) -> bool:
+    """
+    Return whether ``frame`` runs Python code whose errors a compiled kernel's wrapper ignores.
+
+    Boxing a namedtuple result, numba's wrapper unpickles the class
+    (``numba.core.serialize._numba_unpickle``, and what that calls) and calls it without
+    checking for NULL. The class's ``__new__`` (built by ``eval``: ``<string>``) is counted too,
+    as any code so built: looking again 10 ms later costs nothing. numba's other Python code
+    (compiling, loading its cache) is called with errors checked and may be interrupted.
+    """
+    if frame is not None and frame.f_code.co_filename == '<string>':
+        return True
     while frame is not None:
-        if frame.f_code.co_filename.startswith(root):
+        code = frame.f_code
+        if code.co_name == '_numba_unpickle' and code.co_filename.endswith(_SERIALIZE):
             return True
         frame = frame.f_back
     return False
@@ -70,18 +76,19 @@ def _in_numba(frame) -> bool:
 def _handler(signum, frame) -> None:
     if signum != signal.SIGALRM:
         _received.append(signum)
-    if _phase[0] == 'imports' and _received:
-        if _in_numba(frame):
-            # look again in RETRY, when numba's code has most likely returned
+    if _phase[0] == 'start-up' and _received:
+        if _unchecked(frame):
+            # look again in RETRY, once the wrapper's call has most likely returned
             signal.setitimer(signal.ITIMER_REAL, RETRY)
             return
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
         raise Interrupted(signal.Signals(_received[0]).name)
 
 
 def install() -> None:
-    """Take SIGINT and SIGTERM from now on, in the ``imports`` phase."""
+    """Take SIGINT and SIGTERM from now on, in the ``start-up`` phase."""
     _received.clear()
-    _phase[0] = 'imports'
+    _phase[0] = 'start-up'
     for signum in SIGNALS + (signal.SIGALRM,):
         signal.signal(signum, _handler)
 
@@ -96,14 +103,11 @@ def phase() -> str:
     return _phase[0]
 
 
-def imported() -> None:
-    """Enter the ``start-up`` phase: a signal is recorded, and :func:`check` acts on it."""
-    _phase[0] = 'start-up'
-
-
 def stopping() -> None:
     """Enter the ``stopping`` phase: a signal is recorded and interrupts nothing."""
     _phase[0] = 'stopping'
+    # no SIGALRM of a look again left to come when the interpreter has given the signals back
+    signal.setitimer(signal.ITIMER_REAL, 0.0)
 
 
 def received() -> List[str]:
@@ -116,10 +120,15 @@ def requested() -> bool:
     return bool(_received)
 
 
-def check() -> None:
-    """Raise :class:`Interrupted` if a signal has come: a point where the start-up can end."""
-    if _received:
-        raise Interrupted(signal.Signals(_received[0]).name)
+def caused(err: BaseException) -> bool:
+    """
+    Return whether ``err`` ended the start-up because of a signal.
+
+    That is :class:`Interrupted`, or any error raised while the start-up was taking a signal:
+    C code that gets the Interrupted from Python code it calls may raise its own error instead
+    (numpy's C extension, interrupted while it imports ``datetime``, raises ImportError).
+    """
+    return isinstance(err, Interrupted) or (_phase[0] == 'start-up' and bool(_received))
 
 
 def takes_signals(pid: int) -> bool:
