@@ -55,7 +55,9 @@ def relay_main(args) -> int:
     try:
         return _relay(signals)
     except Exception as err:  # what a signal interrupts can raise anything
-        if not signals.caused(err):
+        interrupted = signals.caused(err)
+        signals.stopping()
+        if not interrupted:
             raise
         return 0
 
@@ -199,7 +201,9 @@ def sub_main(args) -> int:
     try:
         return _sub(args, signals)
     except Exception as err:  # what a signal interrupts can raise anything
-        if not signals.caused(err):
+        interrupted = signals.caused(err)
+        signals.stopping()
+        if not interrupted:
             raise
         return 0
 

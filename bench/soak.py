@@ -138,7 +138,9 @@ def listen_main(args) -> int:
     try:
         return _listen(args, signals)
     except Exception as err:  # what a signal interrupts can raise anything
-        if not signals.caused(err):
+        interrupted = signals.caused(err)
+        signals.stopping()
+        if not interrupted:
             raise
         return 0
 

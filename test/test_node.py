@@ -559,9 +559,11 @@ def own_signals():
             signal.signal(signum, handler)
 
 
+@pytest.mark.filterwarnings('ignore::pytest.PytestUnraisableExceptionWarning')
 def test_a_signal_before_the_spin_interrupts_the_start_up(own_signals):
     import os
     import signal
+    import weakref
 
     with pytest.raises(own_signals.Interrupted, match='SIGTERM'):
         os.kill(os.getpid(), signal.SIGTERM)
@@ -569,6 +571,25 @@ def test_a_signal_before_the_spin_interrupts_the_start_up(own_signals):
         for _ in range(10 ** 6):
             pass
     assert own_signals.received() == ['SIGTERM']
+    assert signal.getitimer(signal.ITIMER_REAL)[0] > 0.0  # to raise it again
+    signal.setitimer(signal.ITIMER_REAL, 0.0)
+
+    # raised where Python ignores exceptions (a weakref callback, as importlib's module locks
+    # have), the Interrupted is lost: it comes again RERAISE later, until the start-up ends
+    class Thing:
+        pass
+
+    def callback(_ref):
+        own_signals._handler(signal.SIGINT, sys_getframe())
+
+    with pytest.raises(own_signals.Interrupted, match='SIGTERM'):
+        thing = Thing()
+        ref = weakref.ref(thing, callback)
+        del thing  # the callback raises, and Python prints "Exception ignored in ..."
+        assert ref() is None
+        time.sleep(2.0)  # the SIGALRM of RERAISE interrupts it
+    own_signals.stopping()
+    assert signal.getitimer(signal.ITIMER_REAL)[0] == 0.0
 
 
 # A namedtuple returned by a compiled function: numba's wrapper boxes it by unpickling its class
@@ -599,6 +620,8 @@ try:
     time.sleep(0.5)
 except BaseException as err:
     print('raised', type(err).__name__, flush=True)
+    if sys.argv[1] == 'ours':
+        signals.stopping()
 """
 
 

@@ -21,7 +21,9 @@ def main(args=None) -> int:
         from .node import main as node_main
         return node_main(args)
     except Exception as err:  # an interrupted import can raise anything
-        if not signals.caused(err):
+        interrupted = signals.caused(err)
+        signals.stopping()
+        if not interrupted:
             raise
         print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
               file=sys.stderr)

@@ -549,7 +549,9 @@ def main(args=None):
         if signals.received():
             node.get_logger().info(f'{signals.received()[0]}: stopping')
     except Exception as err:  # what a signal interrupts can raise anything
-        if signals.caused(err):
+        interrupted = signals.caused(err)
+        signals.stopping()
+        if interrupted:
             print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
                   file=sys.stderr)
         elif isinstance(err, (ParameterError, ModelError)):

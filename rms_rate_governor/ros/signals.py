@@ -19,7 +19,9 @@ its handlers (:func:`init`). What a signal does depends on the phase it comes in
 - ``start-up`` (from :func:`install` until the node spins: the imports, the model, loading and
   warming the compiled kernels, DDS entities): it raises :class:`Interrupted` at once, unless
   the Python code running is code that a compiled kernel's wrapper called (:func:`_unchecked`);
-  then a SIGALRM looks again every :data:`RETRY` until it is not;
+  then a SIGALRM looks again every :data:`RETRY` until it is not. Where Python ignores an
+  exception (a weakref callback), it would be lost: it is raised again every :data:`RERAISE`
+  until the start-up has ended;
 - ``spinning`` (:func:`spin`): it is recorded; the spin waits at most :data:`POLL` at a time
   and ends at the next wake-up, after the callback in progress, if any;
 - ``stopping`` (:func:`stopping`: the node being destroyed): it is recorded.
@@ -42,6 +44,8 @@ POLL = 0.05
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # How soon a signal that came while a kernel's wrapper ran Python code is looked at again [s]
 RETRY = 0.01
+# How often an Interrupted of the start-up is raised again until the start-up has ended [s]
+RERAISE = 0.2
 PHASES = ('start-up', 'spinning', 'stopping')
 
 _received: List[int] = []
@@ -81,7 +85,10 @@ def _handler(signum, frame) -> None:
             # look again in RETRY, once the wrapper's call has most likely returned
             signal.setitimer(signal.ITIMER_REAL, RETRY)
             return
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        # Raised where Python ignores exceptions (a weakref callback of importlib's module
+        # locks swallowed one: the start-up went on to spin), it would be lost; so it is
+        # raised again every RERAISE until the start-up has ended (stopping() cancels it).
+        signal.setitimer(signal.ITIMER_REAL, RERAISE)
         raise Interrupted(signal.Signals(_received[0]).name)
 
 
