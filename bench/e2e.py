@@ -51,8 +51,8 @@ def relay_main(args) -> int:
     """
     from rms_rate_governor.ros import signals
 
-    signals.install()
     try:
+        signals.install(deadline=signals.START_UP_DEADLINE, name='relay')
         return _relay(signals)
     except Exception as err:  # what a signal interrupts can raise anything
         interrupted = signals.caused(err)
@@ -197,8 +197,8 @@ def sub_main(args) -> int:
     """Record (stamp, receive time) [ns] of every output until it goes quiet, or a signal."""
     from rms_rate_governor.ros import signals
 
-    signals.install()
     try:
+        signals.install(deadline=signals.START_UP_DEADLINE, name='bench sub')
         return _sub(args, signals)
     except Exception as err:  # what a signal interrupts can raise anything
         interrupted = signals.caused(err)

@@ -134,8 +134,8 @@ def listen_main(args) -> int:
     """Record (stamp, receive time) of every output and the node's counts on /diagnostics."""
     from rms_rate_governor.ros import signals
 
-    signals.install()
     try:
+        signals.install(deadline=signals.START_UP_DEADLINE, name='soak listener')
         return _listen(args, signals)
     except Exception as err:  # what a signal interrupts can raise anything
         interrupted = signals.caused(err)

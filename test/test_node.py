@@ -645,6 +645,33 @@ def test_a_signal_inside_a_kernels_wrapper_waits_until_it_returns(tmp_path):
     print(f'default handler: exit {default.returncode}; ours: exit 0, {ours.stdout!r}')
 
 
+def test_a_start_up_that_does_not_end_after_a_signal_ends_at_its_deadline(tmp_path):
+    # whatever keeps the start-up going (a long call, an Interrupted lost), a thread that saw
+    # the signal through the wakeup fd ends the process with exit 0 at the deadline
+    import subprocess
+    import sys
+
+    script = tmp_path / 'deadline.py'
+    script.write_text(
+        'import os, signal, time\n'
+        'from rms_rate_governor.ros import signals\n'
+        "signals.install(deadline=0.3, name='probe')\n"
+        'sent = False\n'
+        'while True:\n'
+        '    try:\n'
+        '        if not sent:\n'
+        '            sent = True\n'
+        '            os.kill(os.getpid(), signal.SIGINT)\n'
+        '        time.sleep(0.01)\n'
+        '    except signals.Interrupted:\n'
+        '        pass  # a start-up that loses it, every time\n')
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 0, run
+    assert run.stderr == 'probe: SIGINT during start-up, which had not ended 0.3 s after it: ' \
+        'exit now\n', run
+
+
 def test_code_a_wrapper_calls_is_recognised(own_signals):
     # the frames the handler must not raise in: numba's unpickling of a class (and what it
     # calls) and code built by eval (a namedtuple's __new__); any other frame it may

@@ -16,8 +16,8 @@ from . import signals
 
 def main(args=None) -> int:
     """Take the signals, import the node and run it."""
-    signals.install()
     try:
+        signals.install(deadline=signals.START_UP_DEADLINE, name='rate_governor')
         from .node import main as node_main
         return node_main(args)
     except Exception as err:  # an interrupted import can raise anything

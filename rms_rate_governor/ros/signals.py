@@ -35,7 +35,10 @@ Layer: ros.
 
 import os
 import signal
-from typing import List
+import sys
+import threading
+import time
+from typing import List, Optional
 
 # The longest a spin waits before it looks for a signal [s]: a signal is taken between two
 # waits, so this bounds the time from the signal to the end of spinning (plus the callback in
@@ -46,6 +49,10 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 RETRY = 0.01
 # How often an Interrupted of the start-up is raised again until the start-up has ended [s]
 RERAISE = 0.2
+# The longest a start-up goes on after a signal before the process ends at once [s]; the
+# executables pass it to install(). 1 s, so that with the exit itself a signalled start-up ends
+# within 2 s.
+START_UP_DEADLINE = 1.0
 PHASES = ('start-up', 'spinning', 'stopping')
 
 _received: List[int] = []
@@ -92,12 +99,48 @@ def _handler(signum, frame) -> None:
         raise Interrupted(signal.Signals(_received[0]).name)
 
 
-def install() -> None:
-    """Take SIGINT and SIGTERM from now on, in the ``start-up`` phase."""
+def install(deadline: Optional[float] = None, name: str = '') -> None:
+    """
+    Take SIGINT and SIGTERM from now on, in the ``start-up`` phase.
+
+    :param deadline: when given, a start-up still going ``deadline`` seconds after a signal
+        ends the process at once with exit 0 (:func:`_watch`). The Python handler runs only
+        between two bytecodes, so a signal that comes while the start-up is in a long call
+        (loading a compiled kernel from its cache: over a second on a loaded 2-core machine)
+        is acted on only when that call returns. A thread sees the signal at once, through the
+        interpreter's wakeup fd, and keeps the deadline.
+    :param name: the process's name in the deadline's message
+    """
     _received.clear()
     _phase[0] = 'start-up'
+    if deadline is not None:
+        # the watch first: a signal taken by the handlers below finds it running
+        read, write = os.pipe()
+        os.set_blocking(write, False)
+        threading.Thread(target=_watch, args=(read, deadline, name), daemon=True,
+                         name='start-up deadline').start()
+        signal.set_wakeup_fd(write, warn_on_full_buffer=False)
     for signum in SIGNALS + (signal.SIGALRM,):
         signal.signal(signum, _handler)
+
+
+def _watch(read: int, deadline: float, name: str) -> None:
+    """End the process once a start-up is still going ``deadline`` after a signal."""
+    while True:
+        got = os.read(read, 16)
+        signums = [s for s in got if s in SIGNALS]
+        if not signums or _phase[0] != 'start-up':
+            if _phase[0] != 'start-up':
+                return
+            continue
+        time.sleep(deadline)
+        if _phase[0] == 'start-up':
+            sys.stderr.write(f'{name}: {signal.Signals(signums[0]).name} during start-up, which '
+                             f'had not ended {deadline:g} s after it: exit now\n')
+            sys.stderr.flush()
+            sys.stdout.flush()
+            os._exit(0)
+        return
 
 
 def installed() -> bool:
