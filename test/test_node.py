@@ -601,6 +601,10 @@ import numba
 if sys.argv[1] == 'ours':
     from rms_rate_governor.ros import signals
     signals.install()
+else:
+    # Python's own handler, as a process started from a terminal has it (one started in the
+    # background by a non-interactive shell inherits SIGINT ignored, and Python keeps that)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 Pair = collections.namedtuple('Pair', 'a b')
 
 @numba.njit
