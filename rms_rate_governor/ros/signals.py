@@ -11,7 +11,7 @@ Two defaults make a signal dangerous to these processes, and both are replaced h
   namedtuple result unpickles its class, and when that raises, the wrapper calls a NULL pointer.
   A core dump of a governor killed by SIGSEGV 0.07 s after SIGINT shows exactly this
   (``_PyObject_Call(callable=NULL)`` from ``cpython::...stop_kernel::braked_stop``); before
-  these handlers, 2 of 15 governors signalled under load on a 2-core machine died so.
+  these handlers, 2 of 13 governors signalled under load on a 2-core machine died so.
 
 So these processes take the signals themselves (:func:`install`) and initialise rclpy without
 its handlers (:func:`init`). What a signal does depends on the phase it comes in:
@@ -21,7 +21,9 @@ its handlers (:func:`init`). What a signal does depends on the phase it comes in
   the Python code running is code that a compiled kernel's wrapper called (:func:`_unchecked`);
   then a SIGALRM looks again every :data:`RETRY` until it is not. Where Python ignores an
   exception (a weakref callback), it would be lost: it is raised again every :data:`RERAISE`
-  until the start-up has ended;
+  until the start-up has ended. With a ``deadline`` (the executables give
+  :data:`START_UP_DEADLINE`), a start-up still going that long after a signal ends the process
+  with exit 0;
 - ``spinning`` (:func:`spin`): it is recorded; the spin waits at most :data:`POLL` at a time
   and ends at the next wake-up, after the callback in progress, if any;
 - ``stopping`` (:func:`stopping`: the node being destroyed): it is recorded.
