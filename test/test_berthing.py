@@ -89,9 +89,12 @@ def test_the_braked_approach_keeps_the_margin_in_mujoco(berthing):
             for stamp in data['cmd_out_stamp_ns']]
     ends = [k for k in moving if k + 1 < len(speed) and speed[k + 1] == 0.0 and held[k + 1]]
     assert len(ends) == 2
-    # every 90th moving output, and the last five of each approach (the slowest, nearest)
-    picked = sorted(set(moving[::90]) | {k - d for k in ends for d in range(5)})
-    assert len(picked) >= 20
+    # 16 moving outputs spread over the recording, and the last five of each approach (the
+    # slowest, nearest). Spread by count, not every 90th: a process that waits for a CPU
+    # supersedes commands, and under load 7 only 262 outputs moved (every 90th picked 13).
+    step = max(1, len(moving) // 16)
+    picked = sorted(set(moving[::step]) | {k - d for k in ends for d in range(5)})
+    assert len(picked) >= 20, (len(moving), len(picked))
     names = list(cfg.zone_names)
     worst = np.inf
     for k in picked:
