@@ -51,15 +51,7 @@ def relay_main(args) -> int:
     """
     from rms_rate_governor.ros import signals
 
-    try:
-        signals.install(deadline=signals.START_UP_DEADLINE, name='relay')
-        return _relay(signals)
-    except Exception as err:  # what a signal interrupts can raise anything
-        interrupted = signals.caused(err)
-        signals.stopping()
-        if not interrupted:
-            raise
-        return 0
+    return signals.run(lambda: _relay(signals), 'relay')
 
 
 def _relay(signals) -> int:
@@ -197,15 +189,7 @@ def sub_main(args) -> int:
     """Record (stamp, receive time) [ns] of every output until it goes quiet, or a signal."""
     from rms_rate_governor.ros import signals
 
-    try:
-        signals.install(deadline=signals.START_UP_DEADLINE, name='bench sub')
-        return _sub(args, signals)
-    except Exception as err:  # what a signal interrupts can raise anything
-        interrupted = signals.caused(err)
-        signals.stopping()
-        if not interrupted:
-            raise
-        return 0
+    return signals.run(lambda: _sub(args, signals), 'bench sub')
 
 
 def _sub(args, signals) -> int:

@@ -134,15 +134,7 @@ def listen_main(args) -> int:
     """Record (stamp, receive time) of every output and the node's counts on /diagnostics."""
     from rms_rate_governor.ros import signals
 
-    try:
-        signals.install(deadline=signals.START_UP_DEADLINE, name='soak listener')
-        return _listen(args, signals)
-    except Exception as err:  # what a signal interrupts can raise anything
-        interrupted = signals.caused(err)
-        signals.stopping()
-        if not interrupted:
-            raise
-        return 0
+    return signals.run(lambda: _listen(args, signals), 'soak listener')
 
 
 def _listen(args, signals) -> int:

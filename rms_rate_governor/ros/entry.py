@@ -16,20 +16,17 @@ from . import signals
 
 def main(args=None) -> int:
     """Take the signals, import the node and run it."""
-    try:
-        signals.install(deadline=signals.START_UP_DEADLINE, name='rate_governor')
+    def body():
         from .node import main as node_main
         return node_main(args)
-    except Exception as err:  # an interrupted import can raise anything
-        interrupted = signals.caused(err)
-        signals.stopping()
-        if not interrupted:
-            raise
+
+    def interrupted():
         print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
               file=sys.stderr)
         # the interpreter's exit would walk the heap (node.main says why)
         gc.freeze()
-        return 0
+
+    return signals.run(body, 'rate_governor', on_interrupt=interrupted)
 
 
 if __name__ == '__main__':

@@ -201,6 +201,27 @@ def takes_signals(pid: int) -> bool:
     return False
 
 
+def run(body, name: str, on_interrupt=None) -> int:
+    """
+    Run a process's ``body()`` with the signals taken from now on; return its exit code.
+
+    :func:`install` with :data:`START_UP_DEADLINE`, then ``body()``. A start-up that a signal
+    ends (:func:`caused`) returns 0, after ``on_interrupt()`` when given; any other error goes
+    out.
+    """
+    try:
+        install(deadline=START_UP_DEADLINE, name=name)
+        return body()
+    except Exception as err:  # what a signal interrupts can raise anything
+        interrupted = caused(err)
+        stopping()
+        if not interrupted:
+            raise
+        if on_interrupt is not None:
+            on_interrupt()
+        return 0
+
+
 def init(args=None, context=None) -> None:
     """Initialise rclpy without its signal handlers (these processes take the signals)."""
     import rclpy
