@@ -218,8 +218,34 @@ def test_a_direction_at_any_length_gets_the_same_speed():
     direction = np.array([0.3, -0.2, 0.1, 0.01, 0.0, -0.02])
     base = governor.allowed(state, jinv, direction)
     for factor in (1e-3, 0.37, 7.0):
-        other = governor.allowed(state, jinv, factor * direction)
+        # a governor of its own each time: one governor answers a question asked again from
+        # what it kept (below), and this is about the path a fresh search takes
+        other = srms_governor(estimator='braked_stop').allowed(state, jinv, factor * direction)
         assert other.scale * factor == pytest.approx(base.scale, rel=1e-12)
+
+
+def test_a_question_asked_again_is_answered_as_before_and_a_new_configuration_afresh():
+    governor = srms_governor(estimator='braked_stop')
+    cfg = governor.config
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    state = governor.arm.state(CONFIG_2)
+    qdot = damped_pinv(state.jacobian, 1e-6) @ np.array([0.3, -0.2, 0.1, 0.01, 0.0, -0.02])
+    first = stopper.safe_scale(cfg, CONFIG_2, qdot)
+    assert first.scale > 0.0 and first.runs >= 2
+    # the same joint positions and direction: the answer kept, to the last bit
+    again = stopper.safe_scale(cfg, np.array(CONFIG_2), 2.0 * qdot)
+    assert again.scale == first.scale / 2.0 and again.stop is first.stop
+    # and what a fresh search finds
+    fresh = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm)).safe_scale(cfg, CONFIG_2, qdot)
+    assert fresh.scale == first.scale
+    # a new configuration is searched again: stronger brakes allow more
+    stronger = srms_governor(estimator='braked_stop',
+                             brake_torques=list(1.5 * cfg.brake_torques)).config
+    assert stopper.safe_scale(stronger, CONFIG_2, qdot).scale > 1.1 * first.scale
+    # and a joint position one bit away is a new question
+    nudged = np.array(CONFIG_2)
+    nudged[0] = np.nextafter(nudged[0], 1.0)
+    assert stopper.safe_scale(cfg, nudged, qdot).stop is not first.stop
 
 
 def test_tolerances_are_validated():

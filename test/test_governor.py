@@ -111,8 +111,9 @@ def test_output_keeps_direction_and_never_exceeds_the_safe_speed(mode, estimator
         # The output is allowed along its own direction: the scale that reaches the safe
         # speed (estimator, caps, joint rates) is at least 1, to 1e-9; 1e-7 where a keep-out
         # zone of the bundled bay binds: its clearance bound holds the length of the step cut
-        # at each stick/slip event, which is located to 1e-9 of the step, so a direction
-        # rounded differently moves it by about 1e-9 of the approach
+        # at each stick/slip event, which is located to 1e-14 of the step (a held joint's
+        # load to 1e-6 of its scale), so a direction rounded differently can move it by more
+        # than its last bits
         tol = 1e-7 if out.estimate and out.estimate.limit.startswith('zone') else 1e-9
         assert allowed_along(gov, q, out.twist).scale >= 1.0 - tol
         # ... and max_safe is the fastest allowed twist along it.

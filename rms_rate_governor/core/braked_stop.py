@@ -26,7 +26,7 @@ longer at the commands it tries.
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
-from collections import namedtuple
+from collections import namedtuple, OrderedDict
 from dataclasses import dataclass, field, replace
 import math
 from typing import List, Optional, Sequence, Tuple
@@ -56,13 +56,17 @@ MAX_STEPS = 20000
 GIVE_UP = 4.0
 # the iteration on the speed: aim this far below the limit, accept within this band, most runs
 _AIM = 0.992
-# the first integrated run's scale, as a fraction of the frozen-inertia guess
-_FIRST = 0.7
+# the frozen-inertia guess: the scale of its first stop, and the stops taken, each at the scale
+# the one before allows
+_PROBE = 0.01
+_FROZEN_PASSES = 4
 _BAND = 0.007
 _MAX_RUNS = 8
 # vouched runs tried before giving up
 _VOUCH_TRIES = 4
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
+# answers kept for questions asked again (joint positions and direction equal to the last bit)
+_RECENT = 8
 
 
 def _origin_form(mass: float, com: np.ndarray, inertia_com: np.ndarray):
@@ -176,6 +180,8 @@ def zone_uses(clearance: np.ndarray, margin: float) -> np.ndarray:
     to than at its start (every sample at least as far) uses nothing, however near it is, so
     moving away is never slowed. A zone already within the margin (or entered) at the start
     that the stop comes closer to has no room: its use is infinite, so that motion gets zero.
+    So has one less than :data:`APPROACH_TOLERANCE` outside the margin: an approach that
+    small counts as none, so the use of such a room could not be told from nothing.
 
     :param clearance: a :attr:`Stop.clearance`
     :param margin: ``clearance_margin`` [m]
@@ -186,7 +192,7 @@ def zone_uses(clearance: np.ndarray, margin: float) -> np.ndarray:
         if sampled[z] >= start[z] - APPROACH_TOLERANCE:
             continue
         room = start[z] - margin
-        uses[z] = (start[z] - closest[z]) / room if room > 0.0 else math.inf
+        uses[z] = (start[z] - closest[z]) / room if room > APPROACH_TOLERANCE else math.inf
     return uses
 
 
@@ -212,8 +218,8 @@ def _approach_reason(stop: Stop, limits: Limits) -> str:
     for k in np.flatnonzero(~np.isfinite(uses)):
         name = limits.names[k] if k < len(limits.names) else str(k)
         return (f'braked_stop: the payload is {stop.clearance[0, k]:.3g} m from keep-out zone '
-                f'{name}, within clearance_margin {limits.margin:g} m, and the command '
-                'approaches it')
+                f'{name}, within clearance_margin {limits.margin:g} m (to '
+                f'{APPROACH_TOLERANCE:g} m), and the command approaches it')
     return ''
 
 
@@ -396,6 +402,8 @@ class BrakedStop:
         self._sets = None
         self._zones_for = None
         self._zones = stop_kernel.NO_ZONES
+        self._recent: 'OrderedDict[Tuple[bytes, bytes], SafeScale]' = OrderedDict()
+        self._recent_for = None
 
     def zones(self, config) -> stop_kernel.Zones:
         """Return :func:`zones_of`, kept while the configuration is the same object."""
@@ -480,7 +488,20 @@ class BrakedStop:
         length = float(np.max(np.abs(qdot_unit)))
         if not length > 0.0:
             return SafeScale(0.0, None, '', 0, 'braked_stop: the direction moves no joint')
-        found = self._safe_scale(config, np.asarray(q, dtype=float), qdot_unit / length)
+        q = np.asarray(q, dtype=float)
+        unit = qdot_unit / length
+        # the same configuration object, joint positions and direction to the last bit give the
+        # same answer: a hand controller faster than the joint states asks that question again
+        if self._recent_for is not config:
+            self._recent.clear()
+            self._recent_for = config
+        key = (q.tobytes(), unit.tobytes())
+        found = self._recent.get(key)
+        if found is None:
+            found = self._safe_scale(config, q, unit)
+            self._recent[key] = found
+            if len(self._recent) > _RECENT:
+                self._recent.popitem(last=False)
         return replace(found, scale=found.scale / length)
 
     def _safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
@@ -491,23 +512,12 @@ class BrakedStop:
         stiffness = np.asarray(config.stiffness, dtype=float)
         delay = config.brake_delay
         sets = self.parameter_sets(config, qdot_unit, q)
-        # first guess: the frozen-inertia stop, exact phase by phase, whose travel grows with the
-        # square of the speed; each run then gives the stop time per unit scale that sets the
-        # next run's step
-        frozen = 0.0
-        t_unit = 0.0
-        for pset in sets:
-            distance, angle, time = stop_kernel.frozen_stop(self.chain.chain, pset.bodies, q,
-                                                            qdot_unit, pset.torques)
-            ratio = max(distance / d_lim, angle / a_lim)
-            if math.isfinite(ratio) and ratio > 0.0:
-                frozen = max(frozen, ratio)
-                t_unit = max(t_unit, time)
-        if frozen <= 0.0:
+        # first guess: the frozen-inertia stop (exact phase by phase), at the speed it allows;
+        # each run then gives the stop time per unit scale that sets the next run's step
+        scale, t_unit = self._frozen_guess(sets, q, qdot_unit, d_lim, a_lim)
+        if not scale > 0.0:
             return SafeScale(0.0, None, sets[0].label, 0,
                              'braked_stop found no stop along the command (frozen inertia)')
-        # the velocity-product torques lengthen most stops: start below the frozen guess
-        scale = _FIRST * math.sqrt(_AIM / frozen)
 
         def dt_for(s: float, per_scale: float = t_unit) -> float:
             # the stop's expected length at scale s
@@ -572,6 +582,30 @@ class BrakedStop:
         return SafeScale(0.0, stops[k], sets[k].label, runs,
                          f'braked_stop could not vouch for a speed (use of the limits '
                          f'{ratio:.4g} after the error bound, {binding_limit(stops[k], limits)})')
+
+    def _frozen_guess(self, sets, q: np.ndarray, qdot_unit: np.ndarray, d_lim: float,
+                      a_lim: float) -> Tuple[float, float]:
+        """
+        Return the scale the frozen-inertia stop allows, and its stop time per unit scale.
+
+        In joint space that stop's travel grows exactly with the square of the speed, but the
+        tool's is taken through the exact kinematics, which bend away from the square law once
+        the joints turn far (at unit scale, 1 rad/s, a stop turns them by radians). So the
+        guess is taken where it applies: from :data:`_PROBE`, each of :data:`_FROZEN_PASSES`
+        passes takes the excursion at the scale the one before allows
+        (:func:`~.stop_kernel.frozen_scale`); the smallest over the sets.
+
+        :returns: ``(scale, time per unit scale)``; the scale is 0 when no set has a stop
+        """
+        best, t_unit = math.inf, 0.0
+        for pset in sets:
+            scale, per_scale = stop_kernel.frozen_scale(
+                self.chain.chain, pset.bodies, q, qdot_unit, pset.torques, d_lim, a_lim, _AIM,
+                _PROBE, _FROZEN_PASSES)
+            if scale > 0.0:
+                best = min(best, scale)
+                t_unit = max(t_unit, per_scale)
+        return (best, t_unit) if math.isfinite(best) else (0.0, 0.0)
 
     def _iterate(self, sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for,
                  limits):

@@ -17,11 +17,16 @@ the brake holds, ``s`` follows the link (``sdot = qdot``); once ``|k s|`` reache
 the brake slips and ``s`` stays at ``+-tau / k`` for as long as the link keeps moving that way.
 
 :func:`braked_stop` integrates this, after a coast with zero joint torque for the brake delay,
-with fixed-step fourth-order Runge-Kutta between events (a rate reaching zero, a stuck joint
-breaking loose, a spring reaching its slip torque), each located by regula falsi on the step. It
-measures the tool's largest excursion relative to the base with the exact kinematics at every
-step end and at each step's middle (cubic Hermite), and ends when every brake holds and, with
-springs, one period of the slowest spring mode has passed after that.
+with Dormand and Prince's adaptive 5(4) pair between events (a rate reaching zero, a stuck
+joint breaking loose, a spring reaching its slip torque). Each event is placed on the step's
+continuous extension (order four, no step taken again): a state's event function solved on it,
+a held joint's load by regula falsi on its states, with the dynamics evaluated once per pass.
+It measures the tool's largest excursion relative to the base with the exact kinematics at
+every step end and at each step's middle (cubic Hermite), and ends when every brake holds and,
+with springs, one period of the slowest spring mode has passed after that.
+
+:func:`frozen_scale` gives the search its first guess: the stop with the inertia frozen at the
+start, solved phase by phase, at the speed it allows.
 
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
@@ -65,8 +70,9 @@ Work = namedtuple('Work', ('rot', 'pos', 'sub', 'mass', 'moment', 'inertia', 'c_
 # The integration's scratch, likewise: ``ks`` the seven Dormand-Prince stages and a stage's
 # state; ``vn`` a phase's joint torques, its accelerations, the free joints' right-hand side, a
 # step's middle positions and rates; ``nn`` the free joints' inertia and its Cholesky factor;
-# ``free`` the free joints and ``idx`` their indices.
-Scratch = namedtuple('Scratch', ('ks', 'vn', 'nn', 'free', 'idx'))
+# ``free`` the free joints and ``idx`` their indices; ``dense`` a step's continuous extension
+# (its five coefficient rows, see :func:`_dense_setup`) and a state on it.
+Scratch = namedtuple('Scratch', ('ks', 'vn', 'nn', 'free', 'idx', 'dense'))
 
 
 @numba.njit(cache=True)
@@ -85,7 +91,8 @@ def workspace(nb):
 def scratch_of(n):
     """Return a :data:`Scratch` for ``n`` joints."""
     return Scratch(np.zeros((8, 3 * n)), np.zeros((5, n)), np.zeros((2, n, n)),
-                   np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64))
+                   np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64),
+                   np.zeros((6, 3 * n)))
 
 
 @numba.njit(cache=True, inline='always')
@@ -637,6 +644,49 @@ _DP_A = ((0.2, 0.0, 0.0, 0.0, 0.0), (3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0),
 _DP_B = (35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0)
 _DP_E = (71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
          22.0 / 525.0, -1.0 / 40.0)
+# The pair's continuous extension of order four (Dormand and Prince; Shampine's coefficients,
+# as in Hairer, Norsett and Wanner's DOPRI5): the weights of the stages in the last term.
+_DP_D = (-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
+         -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+         -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0)
+
+
+@numba.njit(cache=True, inline='always')
+def _dense_setup(y, y1, ks, k_end, dt, dense):
+    """
+    Fill ``dense[0:5]`` with the continuous extension of the step ``y`` to ``y1`` of ``dt``.
+
+    ``ks[0:6]``: the step's first six stages (as :func:`_dp5` leaves them), ``k_end`` its
+    seventh, dy/dt at ``y1``. :func:`_dense_at` then gives the state at any fraction of the
+    step, equal to ``y`` and ``y1`` at its ends, with their derivatives there.
+    """
+    for i in range(y.shape[0]):
+        diff = y1[i] - y[i]
+        first = dt * ks[0, i] - diff
+        last = 0.0
+        for j in range(6):
+            if _DP_D[j] != 0.0:
+                last += _DP_D[j] * ks[j, i]
+        last += _DP_D[6] * k_end[i]
+        dense[0, i] = y[i]
+        dense[1, i] = diff
+        dense[2, i] = first
+        dense[3, i] = diff - dt * k_end[i] - first
+        dense[4, i] = dt * last
+
+
+@numba.njit(cache=True, inline='always')
+def _dense_value(dense, i, x):
+    """Return component ``i`` of the continuous extension at the fraction ``x`` of the step."""
+    return dense[0, i] + x * (dense[1, i] + (1.0 - x) * (
+        dense[2, i] + x * (dense[3, i] + (1.0 - x) * dense[4, i])))
+
+
+@numba.njit(cache=True, inline='always')
+def _dense_at(dense, x, out):
+    """Fill ``out`` with the continuous extension at the fraction ``x`` of the step."""
+    for i in range(out.shape[0]):
+        out[i] = _dense_value(dense, i, x)
 
 
 @numba.njit(cache=True)
@@ -708,57 +758,6 @@ def _events(y, hold, n, tau, stiffness, rigid, slipping, signs, rate_scale):
             limit = tau[i] / stiffness[i]
             g[i] = (limit - abs(y[2 * n + i])) / limit
     return g
-
-
-@numba.njit(cache=True)
-def _event_slopes(k, n, rigid, slipping, signs, windup, stiffness, tau, rate_scale):
-    """Return each event function's time derivative where it is a state (nan for hold ones)."""
-    d = np.full(n, np.nan)
-    for i in range(n):
-        if slipping[i]:
-            d[i] = k[n + i] * signs[i] / rate_scale
-        elif not rigid[i]:
-            limit = tau[i] / stiffness[i]
-            d[i] = -k[2 * n + i] * (1.0 if windup[i] >= 0.0 else -1.0) / limit
-    return d
-
-
-@numba.njit(cache=True)
-def _first_root(g0, d0, g1, d1, step):
-    """
-    Return the fraction of the step where an event function first crosses zero.
-
-    A cubic Hermite through its values and slopes at both ends when the slopes are known,
-    else a straight line.
-    """
-    if not (math.isfinite(d0) and math.isfinite(d1)):
-        return max(g0, 0.0) / (max(g0, 0.0) - g1)
-    a0, b0 = max(g0, 0.0), d0 * step
-    b1 = d1 * step
-
-    def value(x):
-        x2 = x * x
-        x3 = x2 * x
-        return (2 * x3 - 3 * x2 + 1) * a0 + (x3 - 2 * x2 + x) * b0 + (-2 * x3 + 3 * x2) * g1 + \
-            (x3 - x2) * b1
-
-    lo, hi = 0.0, 1.0
-    # the first sign change on a grid, then bisection
-    prev = a0
-    for k in range(1, 9):
-        x = k / 8.0
-        v = value(x)
-        if v < 0.0 <= prev:
-            lo, hi = x - 0.125, x
-            break
-        prev = v
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if value(mid) < 0.0:
-            hi = mid
-        else:
-            lo = mid
-    return hi
 
 
 @numba.njit(cache=True)
@@ -1091,12 +1090,22 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
     """
     Return the step cut at the first event inside it: ``(y_end, dy/dt, hold, step, joint)``.
 
-    The crossing of each event function is first placed on a cubic Hermite of the step (or a
-    line, for the hold torques), then refined by regula falsi; a pass that lands short of the
-    event moves the bracket's start, one past it its end. When the passes run out the step ends
-    at the bracket's start (no event yet: the next step goes on from there), or, if that is still
-    the step's start, at its end with the event taken there. ``joint`` is -1 when no event ends
-    the step, :data:`RETRY` when the step is to be taken again shorter.
+    The step ``y`` to ``y1`` was just taken by :func:`_dp5` (``scratch.ks`` holds its stages,
+    ``k_hi`` its derivative at ``y1``). The events are placed on its continuous extension,
+    with no step taken again: a state's event function (a slipping joint's rate, a held
+    spring's windup) is solved on the extension to within :data:`_EVENT_TOL` past its zero
+    (:func:`_state_root`); a held joint's load is a function of the state through the
+    dynamics, placed by regula falsi (Illinois) on the extension's states. Each pass takes the
+    earliest of those places and evaluates the dynamics there once: past the first event by no
+    more than the tolerance, the step ends there with that event; short of every event, the
+    bracket's start moves there, and past one by more, its end. When the passes run out the
+    step ends at the bracket's start (no event yet: the next step goes on from there), or, if
+    that is still the step's start, at its end with the event taken there. ``joint`` is -1 when
+    no event ends the step, :data:`RETRY` when the step is to be taken again shorter.
+
+    The extension is of order four where the step is of order five; the state it gives at an
+    event carries an error that shrinks with the step, so the coarser run of :meth:`vouch
+    <braked_stop.BrakedStop.vouch>` bounds it with the rest of the integration's error.
     """
     g_hi = _events(y1, hold_hi, n, tau, stiffness, rigid, slipping, signs, rate_scale)
     if np.min(g_hi) >= 0.0:
@@ -1105,11 +1114,6 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
         # the step ends just past an event: the event is there
         return y1, k_hi, hold_hi, step, np.argmin(g_hi)
     g_lo = _events(y, hold0, n, tau, stiffness, rigid, slipping, signs, rate_scale)
-    d_lo = _event_slopes(k1, n, rigid, slipping, signs, y[2 * n:], stiffness, tau, rate_scale)
-    d_hi = _event_slopes(k_hi, n, rigid, slipping, signs, y1[2 * n:], stiffness, tau,
-                         rate_scale)
-    lo, hi = 0.0, step
-    y_lo, k_lo, h_lo = y, k1, hold0
     crossing = g_hi < 0.0
     clear = g_lo > _EVENT_TOL
     for i in range(n):
@@ -1120,22 +1124,30 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
             if step > 1e-9 * time_scale:
                 return y1, k_hi, hold_hi, step, RETRY
             return y, k1, hold0, 0.0, i
+    dense = scratch.dense
+    _dense_setup(y, y1, scratch.ks, k_hi, step, dense)
+    # the bracket, as fractions of the step, and the states at its ends
+    lo, hi = 0.0, 1.0
+    y_lo, k_lo, h_lo = y, k1, hold0
     kept_lo = kept_hi = 0
     for attempt in range(_EVENT_PASSES):
-        frac = 1.0
+        frac = hi
         for i in range(n):
             if g_hi[i] < 0.0:
-                if attempt == 0:
-                    f = _first_root(g_lo[i], d_lo[i], g_hi[i], d_hi[i], hi - lo)
+                if slipping[i] or not rigid[i]:
+                    f = _state_root(dense, i, n, lo, hi, tau, stiffness, slipping, signs,
+                                    rate_scale)
                 else:
                     # regula falsi, Illinois: the end kept twice in a row counts half
                     a = max(g_lo[i], 0.0) * (0.5 if kept_lo >= 2 else 1.0)
                     b = g_hi[i] * (0.5 if kept_hi >= 2 else 1.0)
-                    f = a / (a - b)
+                    f = lo + a / (a - b) * (hi - lo)
                 frac = min(frac, f)
-        trial = lo + min(max(frac, 1e-6), 1.0 - 1e-9) * (hi - lo)
-        y_t, k_t, hold_t, _ = _dp5(chain, bodies, work, scratch, y, k1, trial, n, tau, stiffness,
-                                   rigid, slipping, signs, True, scales)
+        trial = min(max(frac, lo + 1e-6 * (hi - lo)), hi)
+        y_t = np.empty(3 * n)
+        _dense_at(dense, trial, y_t)
+        k_t, hold_t = _derivative(chain, bodies, work, scratch, y_t, n, tau, stiffness, rigid,
+                                  slipping, signs, True, False)
         g_t = _events(y_t, hold_t, n, tau, stiffness, rigid, slipping, signs, rate_scale)
         worst = np.argmin(g_t)
         if g_t[worst] < 0.0:
@@ -1144,15 +1156,55 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
             hi, g_hi, y1, k_hi, hold_hi = trial, g_t, y_t, k_t, hold_t
             kept_lo, kept_hi = kept_lo + 1, 0
             if g_t[worst] >= -_EVENT_TOL:
-                return y_t, k_t, hold_t, trial, worst
+                return y_t, k_t, hold_t, trial * step, worst
         else:
             lo, g_lo, y_lo, k_lo, h_lo = trial, g_t, y_t, k_t, hold_t
             kept_lo, kept_hi = 0, kept_hi + 1
-        if hi - lo <= 1e-9 * step:
-            return y1, k_hi, hold_hi, hi, np.argmin(g_hi)
+        if hi - lo <= 1e-9:
+            return y1, k_hi, hold_hi, hi * step, np.argmin(g_hi)
     if lo > 0.0:
-        return y_lo, k_lo, h_lo, lo, -1
-    return y1, k_hi, hold_hi, hi, np.argmin(g_hi)
+        return y_lo, k_lo, h_lo, lo * step, -1
+    return y1, k_hi, hold_hi, hi * step, np.argmin(g_hi)
+
+
+@numba.njit(cache=True, inline='always')
+def _state_event(dense, i, n, x, tau, stiffness, slipping, signs, rate_scale):
+    """Return joint ``i``'s event function (a state's, see :func:`_events`) at fraction ``x``."""
+    if slipping[i]:
+        return _dense_value(dense, n + i, x) * signs[i] / rate_scale
+    limit = tau[i] / stiffness[i]
+    return (limit - abs(_dense_value(dense, 2 * n + i, x))) / limit
+
+
+@numba.njit(cache=True)
+def _state_root(dense, i, n, lo, hi, tau, stiffness, slipping, signs, rate_scale):
+    """
+    Return the fraction of the step where joint ``i``'s state event first falls below zero.
+
+    In ``(lo, hi]``: the end of a bracket of 1e-14 of the step around its zero on the
+    continuous extension, on the side below zero.
+
+    The first sign change on a grid of eight, then bisection of that cell; ``hi`` when the grid
+    shows none (the function is below zero at ``hi``).
+    """
+    prev = lo
+    b = hi
+    for k in range(1, 9):
+        x = lo + (hi - lo) * (k / 8.0)
+        if _state_event(dense, i, n, x, tau, stiffness, slipping, signs, rate_scale) < 0.0:
+            b = x
+            break
+        prev = x
+    a = prev
+    for _ in range(60):
+        if b - a <= 1e-14:
+            break
+        mid = 0.5 * (a + b)
+        if _state_event(dense, i, n, mid, tau, stiffness, slipping, signs, rate_scale) < 0.0:
+            b = mid
+        else:
+            a = mid
+    return b
 
 
 @numba.njit(cache=True)
@@ -1205,40 +1257,40 @@ def _start_braking(chain, bodies, work, y, n, tau, stiffness, rigid):
 
 
 @numba.njit(cache=True)
-def frozen_stop(chain, bodies, q0, qdot0, tau):
+def _frozen_phases(chain, bodies, q0, qdot0, tau, work):
     """
-    Return the stop with ``H`` frozen at ``q0`` and no velocity-product torques: a first guess.
+    Solve the stop with ``H`` frozen at ``q0`` and no velocity-product torques, phase by phase.
 
     The accelerations are then constant between events and each phase is solved exactly; every
-    joint is taken as rigid and the brakes act at once. The travel grows exactly with the square
-    of the speed.
+    joint is taken as rigid and the brakes act at once. The joint displacements grow exactly
+    with the square of the speed and the times with the speed (the slip choices do not change
+    with it).
 
-    :returns: ``(distance, angle, time)`` [m, rad, s], nan when no Coulomb-consistent stop exists
+    :returns: ``(samples, count, time)``: the joint displacements from ``q0`` at each phase's
+        middle and end (the first ``count`` rows) and the stop's length [s]; ``count`` is -1
+        when no Coulomb-consistent stop exists
     """
     n = tau.shape[0]
-    work = workspace(chain.parent.shape[0])
+    samples = np.zeros((2 * (4 * n + 4), n))
     if not _dynamics(chain, bodies, q0, np.zeros(n), work):
-        return math.nan, math.nan, math.nan
+        return samples, -1, math.nan
     h = work.h.copy()
     c = np.zeros(n)
     rigid = np.ones(n, dtype=np.bool_)
     none = np.zeros(n)
-    _kinematics(chain, q0, work)
-    p0, r0 = _tool_pose(chain, work)
     scale = max(np.max(np.abs(qdot0)), 1e-300)
     slipping = np.abs(qdot0) > 1e-12 * scale
     signs = np.sign(qdot0)
     qdot = qdot0 * slipping
     dq = np.zeros(n)
     t = 0.0
-    distance = 0.0
-    angle = 0.0
+    count = 0
     for _ in range(4 * n + 4):
         slipping, signs, ok = _phase(h, c, tau, none, none, rigid, slipping, signs, -1)
         if not ok:
-            return math.nan, math.nan, math.nan
+            return samples, -1, math.nan
         if not np.any(slipping):
-            return distance, angle, t
+            return samples, count, t
         torque, free = _torques(tau, none, none, rigid, slipping, signs)
         acc, _ = _accelerations(h, c, torque, free)
         best = math.inf
@@ -1249,13 +1301,11 @@ def frozen_stop(chain, bodies, q0, qdot0, tau):
                 if dt < best:
                     best, k = dt, i
         if k < 0:
-            return math.nan, math.nan, math.nan
+            return samples, -1, math.nan
         for frac in (0.5, 1.0):
             step = frac * best
-            d, a = _excursion(chain, work, q0 + dq + qdot * step + 0.5 * step * step * acc,
-                              p0, r0)
-            distance = max(distance, d)
-            angle = max(angle, a)
+            samples[count] = dq + qdot * step + 0.5 * step * step * acc
+            count += 1
         dq = dq + qdot * best + 0.5 * best * best * acc
         qdot = qdot + acc * best
         t += best
@@ -1263,4 +1313,71 @@ def frozen_stop(chain, bodies, q0, qdot0, tau):
             if slipping[i] and (i == k or qdot[i] * signs[i] <= 1e-12 * scale):
                 qdot[i] = 0.0
                 slipping[i] = False
-    return math.nan, math.nan, math.nan
+    return samples, -1, math.nan
+
+
+@numba.njit(cache=True)
+def _frozen_excursion(chain, work, q0, samples, count, factor, p0, r0):
+    """Return the largest distance and angle of the frozen stop's samples scaled by ``factor``."""
+    n = q0.shape[0]
+    q = np.empty(n)
+    distance = 0.0
+    angle = 0.0
+    for k in range(count):
+        for i in range(n):
+            q[i] = q0[i] + factor * samples[k, i]
+        d, a = _excursion(chain, work, q, p0, r0)
+        distance = max(distance, d)
+        angle = max(angle, a)
+    return distance, angle
+
+
+@numba.njit(cache=True)
+def frozen_stop(chain, bodies, q0, qdot0, tau):
+    """
+    Return the stop with ``H`` frozen at ``q0`` and no velocity-product torques: a first guess.
+
+    See :func:`_frozen_phases`; the tool's excursion is taken with the exact kinematics at
+    each phase's middle and end.
+
+    :returns: ``(distance, angle, time)`` [m, rad, s], nan when no Coulomb-consistent stop exists
+    """
+    work = workspace(chain.parent.shape[0])
+    samples, count, t = _frozen_phases(chain, bodies, q0, qdot0, tau, work)
+    if count < 0:
+        return math.nan, math.nan, math.nan
+    _kinematics(chain, q0, work)
+    p0, r0 = _tool_pose(chain, work)
+    distance, angle = _frozen_excursion(chain, work, q0, samples, count, 1.0, p0, r0)
+    return distance, angle, t
+
+
+@numba.njit(cache=True)
+def frozen_scale(chain, bodies, q0, qdot_unit, tau, max_distance, max_angle, aim, probe,
+                 passes):
+    """
+    Return the scale of ``qdot_unit`` whose frozen-inertia stop uses ``aim`` of the limits.
+
+    The stop is solved once (:func:`_frozen_phases`): its joint displacements go with the
+    square of the scale, but the tool's excursion bends away from that law through the exact
+    kinematics once the joints turn far. So from ``probe``, each of ``passes`` passes takes the
+    excursion at the last scale and moves to the scale the square law then gives.
+
+    :returns: ``(scale, time per unit scale)``; ``(0, nan)`` when there is no stop or no
+        excursion
+    """
+    work = workspace(chain.parent.shape[0])
+    samples, count, t = _frozen_phases(chain, bodies, q0, qdot_unit, tau, work)
+    if count < 0:
+        return 0.0, math.nan
+    _kinematics(chain, q0, work)
+    p0, r0 = _tool_pose(chain, work)
+    scale = probe
+    for _ in range(passes):
+        distance, angle = _frozen_excursion(chain, work, q0, samples, count, scale * scale,
+                                            p0, r0)
+        ratio = max(distance / max_distance, angle / max_angle)
+        if not (math.isfinite(ratio) and ratio > 0.0):
+            return 0.0, math.nan
+        scale *= math.sqrt(aim / ratio)
+    return scale, t
