@@ -1,6 +1,14 @@
 """
 Core cost per command: the full Governor.step (Jacobian, estimator, mode) on random commands.
 
+Two measurements per estimator: ``random``, a new random pose and stick at every command, and
+``held``, a random stick held for ``--hold`` commands while the arm moves under the governed
+output (100 Hz: the joints integrated for 10 ms after each command). By default the held
+stick's joint state is new at every command, so nothing of a command is asked again;
+``--joint-period K`` refreshes it every K commands instead (K = 4: a 100 Hz hand controller
+over 25 Hz joint states), where a command between two joint states asks what the one before
+it asked. ``--monitor`` adds the motion monitor's prediction of a governed motion.
+
 Prints a table and one JSON object. Usage: ``.venv/bin/python bench/core.py [--n 10000]``.
 Never run by the tests: it measures, it does not assert.
 """
@@ -14,7 +22,9 @@ import time
 
 import numpy as np
 
+from rms_rate_governor.bags.generate import ArmSimulation
 from rms_rate_governor.core.governor import build_governor
+from rms_rate_governor.core.kernels import damped_pinv
 from rms_rate_governor.core.params import build_config, load_yaml_parameters, without_zones
 from rms_rate_governor.core.resources import data_path
 
@@ -31,6 +41,22 @@ def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
     return out
 
 
+def _governor(estimator, zones):
+    """Return the bundled SRMS governor in ``proportional`` mode, with its zones or without."""
+    values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
+    values.update(estimator=estimator, mode='proportional')
+    if estimator == 'paper' or not zones:
+        values = without_zones(values)
+    return build_governor(build_config(values))
+
+
+def _commands(rng, n):
+    """Return ``n`` random sticks: each axis deflected or not, at least one deflected."""
+    commands = rng.uniform(-1.0, 1.0, (n, 6)) * rng.integers(0, 2, (n, 6))
+    commands[~np.any(commands, axis=1), 0] = 0.5
+    return commands
+
+
 def measure(estimator, n, seed, zones=True, clock=time.perf_counter):
     """
     Return the per-command times [us] of ``n`` steps with random q and commands.
@@ -38,20 +64,71 @@ def measure(estimator, n, seed, zones=True, clock=time.perf_counter):
     :param zones: keep the bundled file's keep-out zones (the payload bay; braked_stop only)
     :param clock: the clock read around each step (wall time by default)
     """
-    values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
-    values.update(estimator=estimator, mode='proportional')
-    if estimator == 'paper' or not zones:
-        values = without_zones(values)
-    governor = build_governor(build_config(values))
+    governor = _governor(estimator, zones)
     rng = np.random.default_rng(seed)
     qs = random_configurations(governor.arm, rng, n)
-    commands = rng.uniform(-1.0, 1.0, (n, 6)) * rng.integers(0, 2, (n, 6))
-    commands[~np.any(commands, axis=1), 0] = 0.5
+    commands = _commands(rng, n)
     governor.step(qs[0], commands[0])
     times = np.empty(n)
     for k in range(n):
         start = clock()
         governor.step(qs[k], commands[k])
+        times[k] = clock() - start
+    return times * 1e6
+
+
+def measure_held(estimator, n, seed, hold=50, joint_period=1, zones=True,
+                 clock=time.perf_counter):
+    """
+    Return the per-command times [us] of ``n`` steps of sticks held ``hold`` commands each.
+
+    Each hold starts at a random pose; the arm moves under the governed output for 10 ms after
+    every command, and the governor sees the new joint positions every ``joint_period``
+    commands.
+    """
+    governor = _governor(estimator, zones)
+    rng = np.random.default_rng(seed)
+    blocks = -(-n // hold)
+    qs = random_configurations(governor.arm, rng, blocks)
+    sticks = _commands(rng, blocks)
+    governor.step(qs[0], sticks[0])
+    times = np.empty(n)
+    for k in range(n):
+        block, within = divmod(k, hold)
+        if within == 0:
+            sim = ArmSimulation(governor, qs[block])
+            seen = sim.q.copy()
+        elif within % joint_period == 0:
+            seen = sim.q.copy()
+        start = clock()
+        result = governor.step(seen, sticks[block])
+        times[k] = clock() - start
+        sim.out = result.twist
+        sim.advance(0.01)
+    return times * 1e6
+
+
+def measure_monitor(n, seed, zones=True, clock=time.perf_counter):
+    """
+    Return the times [us] of ``n`` motion-monitor predictions (``Governor.stop_margin``).
+
+    Each at a random pose, with the joint rates of the governed output of a random stick there
+    (the arm moving as the governor lets it).
+    """
+    governor = _governor('braked_stop', zones)
+    rng = np.random.default_rng(seed)
+    qs = random_configurations(governor.arm, rng, n)
+    commands = _commands(rng, n)
+    motions = []
+    for q, command in zip(qs, commands):
+        out = governor.step(q, command).twist
+        jac = governor.arm.state(q).jacobian
+        motions.append(damped_pinv(jac, 1e-6) @ out)
+    governor.stop_margin(qs[0], motions[0])
+    times = np.empty(n)
+    for k in range(n):
+        start = clock()
+        governor.stop_margin(qs[k], motions[k])
         times[k] = clock() - start
     return times * 1e6
 
@@ -72,16 +149,38 @@ def main(argv=None):
     parser.add_argument('--thread-time', action='store_true',
                         help="time the steps by the thread's CPU time, not the wall clock (on "
                              'a shared machine, waits for a core are then not counted)')
+    parser.add_argument('--hold', type=int, default=50,
+                        help='commands a stick is held for in the held measurement')
+    parser.add_argument('--joint-period', type=int, default=1,
+                        help='commands per joint state in the held measurement')
+    parser.add_argument('--monitor', action='store_true',
+                        help="also time the motion monitor's prediction (stop_margin) of a "
+                             'governed motion')
     args = parser.parse_args(argv)
     result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
-                          'cpus': os.cpu_count()}, 'n': args.n}
-    print(f'{"estimator":<12}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
+                          'cpus': os.cpu_count()}, 'n': args.n, 'hold': args.hold,
+              'joint_period': args.joint_period}
+    clock = time.thread_time if args.thread_time else time.perf_counter
+    print(f'{"estimator":<12}{"commands":<10}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
     for name in args.estimators:
-        t = measure(name, args.n, args.seed, not args.no_zones,
-                    time.thread_time if args.thread_time else time.perf_counter)
-        result[f'core_{name}_median_us'] = float(np.median(t))
-        result[f'core_{name}_p99_us'] = float(np.percentile(t, 99))
-        print(f'{name:<12}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}{np.mean(t):>12.1f}')
+        for kind in ('random', 'held'):
+            if kind == 'random':
+                t = measure(name, args.n, args.seed, not args.no_zones, clock)
+                key = f'core_{name}'
+            else:
+                t = measure_held(name, args.n, args.seed, args.hold, args.joint_period,
+                                 not args.no_zones, clock)
+                key = f'core_{name}_held'
+            result[f'{key}_median_us'] = float(np.median(t))
+            result[f'{key}_p99_us'] = float(np.percentile(t, 99))
+            print(f'{name:<12}{kind:<10}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}'
+                  f'{np.mean(t):>12.1f}')
+    if args.monitor:
+        t = measure_monitor(args.n, args.seed, not args.no_zones, clock)
+        result['monitor_median_us'] = float(np.median(t))
+        result['monitor_p99_us'] = float(np.percentile(t, 99))
+        print(f'{"monitor":<12}{"moving":<10}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}'
+              f'{np.mean(t):>12.1f}')
     print(json.dumps(result))
     return 0
 

@@ -1,7 +1,8 @@
 """
 All the benchmarks in one run: ``make bench`` (about 20 minutes on 2 cores).
 
-1. core cost per command (``core.py``), 10,000 random configurations and commands, three times;
+1. core cost per command (``core.py``, thread CPU time), 10,000 random configurations and
+   commands, and 10,000 of sticks held 50 commands while the arm moves, three times each;
 2. end to end over DDS at 100 Hz and 1 kHz, 10,000 commands each, the governor (its default
    estimator, braked_stop), the governor with the paper's estimator (``governor_paper``) and
    the pass-through relay alike (``e2e.py``): at 100 Hz in 5 alternating rounds of 2,000;
@@ -12,8 +13,7 @@ All the benchmarks in one run: ``make bench`` (about 20 minutes on 2 cores).
 
 Each run keeps ``p50_ms``, ``p99_ms``, ``p999_ms``, ``max_ms`` and ``lost`` (commands without
 an answer: superseded or dropped by the governor, or lost on the way), and ``targets`` compares
-each governor with the relay of the same run: max <= 2x and p99.9 <= 1.5x the relay's, and no
-command lost at 100 Hz, depth 10.
+each governor with the relay of the same run (see :func:`targets`).
 
 Prints a table and writes the figures as JSON (``--out``). Never run by the tests.
 """
@@ -97,19 +97,32 @@ def main(argv=None) -> int:
                                                       'results.json'))
     parser.add_argument('--n', type=int, default=10000, help='commands per measurement')
     parser.add_argument('--rss-n', type=int, default=100000, help='commands of the RSS run')
+    parser.add_argument('--table', metavar='RESULTS',
+                        help='print the table of a results file (its targets computed again) '
+                             'and measure nothing')
     args = parser.parse_args(argv)
+    if args.table:
+        with open(args.table, encoding='utf-8') as stream:
+            results = json.load(stream)
+        results['targets'] = targets(results['runs'])
+        print(table(results))
+        return 0
     started = time.monotonic()
     results = {'machine': machine()}
     for name in ('paper', 'braked_stop'):
-        # three repeats (seeds 1 to 3): this VM's speed drifts by a third between minutes;
-        # the figures are those of the repeat with the middle median
-        repeats = sorted((core.percentile(t, 50), core.percentile(t, 99))
-                         for t in (core.measure(name, args.n, seed) for seed in (1, 2, 3)))
-        results[f'core_{name}_median_us'], results[f'core_{name}_p99_us'] = repeats[1]
-        results[f'core_{name}_repeats'] = repeats
-        print(f'core {name}: median {results[f"core_{name}_median_us"]:.1f} us, '
-              f'p99 {results[f"core_{name}_p99_us"]:.1f} us (medians of the repeats '
-              f'{", ".join(f"{m:.1f}" for m, _ in repeats)})', flush=True)
+        for kind, measure in (('', core.measure), ('_held', core.measure_held)):
+            # three repeats (seeds 1 to 3), by the thread's CPU time: this VM's speed drifts
+            # by a third between minutes; the figures are those of the repeat with the middle
+            # median
+            repeats = sorted((core.percentile(t, 50), core.percentile(t, 99))
+                             for t in (measure(name, args.n, seed, clock=time.thread_time)
+                                       for seed in (1, 2, 3)))
+            key = f'core_{name}{kind}'
+            results[f'{key}_median_us'], results[f'{key}_p99_us'] = repeats[1]
+            results[f'{key}_repeats'] = repeats
+            print(f'core {name}{kind}: median {results[f"{key}_median_us"]:.1f} us, '
+                  f'p99 {results[f"{key}_p99_us"]:.1f} us (medians of the repeats '
+                  f'{", ".join(f"{m:.1f}" for m, _ in repeats)})', flush=True)
     runs = {}
     configs = {'governor_paper': config_without_zones()}
     # 100 Hz: the nodes alternate in rounds, so that the machine's drift (this VM's latencies
@@ -174,10 +187,11 @@ def merge(parts) -> dict:
 
 def targets(runs: dict) -> dict:
     """
-    Return each governor's tail against the relay's in the same run.
+    Return each governor's latency and losses against the relay's in the same run.
 
-    ``max_ratio`` and ``p999_ratio`` are the governor's over the relay's (targets 2 and 1.5);
-    ``lost`` at 100 Hz, depth 10 (target 0).
+    The targets (issue #22): p50 at most 1.2 times the relay's plus 0.5 ms, p99, p99.9 at most
+    1.5 times the relay's, the max at most 2 times, and at most 10 more commands of 10,000
+    without an answer than the relay (scaled to the run's commands).
     """
     out = {}
     for governor in ('governor', 'governor_paper'):
@@ -185,10 +199,16 @@ def targets(runs: dict) -> dict:
             g, r = runs.get(f'{governor}_{tag}'), runs.get(f'relay_{tag}')
             if not g or not r or not g.get('max_ms') or not r.get('max_ms'):
                 continue
-            row = {'max_ratio': g['max_ms'] / r['max_ms'],
-                   'p999_ratio': g['p999_ms'] / r['p999_ms'], 'lost': g['lost']}
-            row['met'] = bool(row['max_ratio'] <= 2.0 and row['p999_ratio'] <= 1.5 and
-                              (g['lost'] == 0 or tag not in ('100hz', '100hz_loaded')))
+            allowed_lost = r['lost'] + 10.0 * g['published'] / 10000.0
+            row = {'p50_ratio': g['p50_ms'] / r['p50_ms'],
+                   'p50_target_ms': 1.2 * r['p50_ms'] + 0.5,
+                   'p99_ratio': g['p99_ms'] / r['p99_ms'],
+                   'p999_ratio': g['p999_ms'] / r['p999_ms'],
+                   'max_ratio': g['max_ms'] / r['max_ms'],
+                   'lost': g['lost'], 'relay_lost': r['lost'], 'lost_allowed': allowed_lost}
+            row['met'] = bool(g['p50_ms'] <= row['p50_target_ms'] and row['p99_ratio'] <= 1.5
+                              and row['p999_ratio'] <= 1.5 and row['max_ratio'] <= 2.0
+                              and g['lost'] <= allowed_lost)
             out[f'{governor}_{tag}'] = row
     return out
 
@@ -210,9 +230,13 @@ def table(r: dict) -> str:
                 f'{f(run.get("max_ms"))} / {run.get("lost")}')
 
     rows = [
-        f'core step, paper: median / p99 {f(r["core_paper_median_us"], 1)} / '
-        f'{f(r["core_paper_p99_us"], 1)} us; braked_stop: median / p99 '
-        f'{f(r["core_braked_stop_median_us"], 1)} / {f(r["core_braked_stop_p99_us"], 1)} us',
+        'core step, thread CPU time, median / p99 [us]: paper '
+        f'{f(r["core_paper_median_us"], 1)} / {f(r["core_paper_p99_us"], 1)}, held stick '
+        f'{f(r.get("core_paper_held_median_us"), 1)} / {f(r.get("core_paper_held_p99_us"), 1)}; '
+        f'braked_stop {f(r["core_braked_stop_median_us"], 1)} / '
+        f'{f(r["core_braked_stop_p99_us"], 1)}, held stick '
+        f'{f(r.get("core_braked_stop_held_median_us"), 1)} / '
+        f'{f(r.get("core_braked_stop_held_p99_us"), 1)}',
         '',
         '| run | governor (braked_stop) | governor (paper) | relay |',
         '|---|---|---|---|',
@@ -222,14 +246,19 @@ def table(r: dict) -> str:
         cells = [tail(r['runs'][f'{name}_{tag}']) for name in NODES]
         rows.append(f'| {label}: p50 / p99 / p99.9 / max [ms] / lost | ' + ' | '.join(cells) +
                     ' |')
-    rows += ['', '| against the relay: max ratio (<= 2) / p99.9 ratio (<= 1.5) / lost (0 at '
-             '100 Hz) | governor (braked_stop) | governor (paper) |', '|---|---|---|']
+    rows += ['', '| against the relay of the run: p50 [ms] (<= 1.2x + 0.5) / p99, p99.9, max '
+             'ratios (<= 1.5, 1.5, 2) / lost (<= relay + 10 per 10,000) | governor (braked_stop) '
+             '| governor (paper) |', '|---|---|---|']
     for tag in ('100hz', '1khz_depth10', '1khz', '100hz_loaded'):
         cells = []
         for name in ('governor', 'governor_paper'):
             t = r['targets'].get(f'{name}_{tag}', {})
-            cells.append(f'{f(t.get("max_ratio"))} / {f(t.get("p999_ratio"))} / '
-                         f'{t.get("lost")}: {"met" if t.get("met") else "not met"}')
+            g = r['runs'].get(f'{name}_{tag}', {})
+            cells.append(f'{f(g.get("p50_ms"))} ({f(t.get("p50_target_ms"))}) / '
+                         f'{f(t.get("p99_ratio"))}, {f(t.get("p999_ratio"))}, '
+                         f'{f(t.get("max_ratio"))} / {t.get("lost")} '
+                         f'({f(t.get("lost_allowed"), 0)}): '
+                         f'{"met" if t.get("met") else "not met"}')
         rows.append(f'| {tag} | ' + ' | '.join(cells) + ' |')
     rows.append('')
     rows.append(f'RSS growth over {r["runs"]["governor_rss"]["published"]} commands: '
