@@ -189,13 +189,15 @@ def targets(runs: dict) -> dict:
     """
     Return each governor's latency and losses against the relay's in the same run.
 
-    The targets (issue #22): p50 at most 1.2 times the relay's plus 0.5 ms, p99, p99.9 at most
-    1.5 times the relay's, the max at most 2 times, and at most 10 more commands of 10,000
-    without an answer than the relay (scaled to the run's commands).
+    The targets (issue #22), at 100 Hz alone and loaded: p50 at most 1.2 times the relay's plus
+    0.5 ms, p99, p99.9 at most 1.5 times the relay's, the max at most 2 times, and at most 10
+    more commands of 10,000 without an answer than the relay (scaled to the run's commands).
     """
     out = {}
     for governor in ('governor', 'governor_paper'):
-        for tag in ('100hz', '1khz_depth10', '1khz', '100hz_loaded'):
+        # at 1 kHz the governor answers the newest command and counts the rest: no latency
+        # target against the relay
+        for tag in ('100hz', '100hz_loaded'):
             g, r = runs.get(f'{governor}_{tag}'), runs.get(f'relay_{tag}')
             if not g or not r or not g.get('max_ms') or not r.get('max_ms'):
                 continue
@@ -249,7 +251,7 @@ def table(r: dict) -> str:
     rows += ['', '| against the relay of the run: p50 [ms] (<= 1.2x + 0.5) / p99, p99.9, max '
              'ratios (<= 1.5, 1.5, 2) / lost (<= relay + 10 per 10,000) | governor (braked_stop) '
              '| governor (paper) |', '|---|---|---|']
-    for tag in ('100hz', '1khz_depth10', '1khz', '100hz_loaded'):
+    for tag in ('100hz', '100hz_loaded'):
         cells = []
         for name in ('governor', 'governor_paper'):
             t = r['targets'].get(f'{name}_{tag}', {})

@@ -1,11 +1,11 @@
 """
 Compile the numba kernels ahead of use: ``python -m rms_rate_governor.core.warm``.
 
-The kernels are compiled on first call (about 6 s for the paper's estimator and 14 s for
-``braked_stop`` on a 2-core machine) and cached next to the installed package, or in numba's
+The kernels are compiled on first call (all of them in 71 s on this project's 2-core VM on
+2026-12-18, as this module printed it) and cached next to the installed package, or in numba's
 user cache when that is read-only. The Makefile runs this after every install so that no node
 pays the compile time. A node with a cold cache compiles them before it subscribes (it then
-starts up to 20 s late); either way its first command is governed at full speed.
+starts that much later); either way its first command is governed at full speed.
 
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
