@@ -67,12 +67,16 @@ def measure(estimator, n, seed, zones=True, clock=time.perf_counter):
     governor = _governor(estimator, zones)
     rng = np.random.default_rng(seed)
     qs = random_configurations(governor.arm, rng, n)
-    commands = _commands(rng, n)
-    governor.step(qs[0], commands[0])
-    times = np.empty(n)
-    for k in range(n):
+    return _timed(governor.step, list(zip(qs, _commands(rng, n))), clock)
+
+
+def _timed(call, inputs, clock):
+    """Return the times [us] of ``call(*x)`` for each ``x`` of ``inputs``, after one untimed."""
+    call(*inputs[0])
+    times = np.empty(len(inputs))
+    for k, x in enumerate(inputs):
         start = clock()
-        governor.step(qs[k], commands[k])
+        call(*x)
         times[k] = clock() - start
     return times * 1e6
 
@@ -124,13 +128,7 @@ def measure_monitor(n, seed, zones=True, clock=time.perf_counter):
         out = governor.step(q, command).twist
         jac = governor.arm.state(q).jacobian
         motions.append(damped_pinv(jac, 1e-6) @ out)
-    governor.stop_margin(qs[0], motions[0])
-    times = np.empty(n)
-    for k in range(n):
-        start = clock()
-        governor.stop_margin(qs[k], motions[k])
-        times[k] = clock() - start
-    return times * 1e6
+    return _timed(governor.stop_margin, list(zip(qs, motions)), clock)
 
 
 def percentile(times, q):
