@@ -85,6 +85,43 @@ def test_one_joint_stops_as_by_hand():
     assert angle == pytest.approx(5.0 * rate ** 2 / 40.0, rel=1e-9)
 
 
+def _dp5_with_extension(a, y0, dt, x):
+    """One Dormand-Prince step of y' = a y and its continuous extension at fraction x."""
+    ks = np.zeros((8, y0.shape[0]))
+    ks[0] = a @ y0
+    for stage in range(5):
+        trial = y0 + dt * sum(stop_kernel._DP_A[stage][j] * ks[j] for j in range(stage + 1))
+        ks[stage + 1] = a @ trial
+    y1 = y0 + dt * sum(stop_kernel._DP_B[j] * ks[j] for j in range(6))
+    dense = np.zeros((6, y0.shape[0]))
+    stop_kernel._dense_setup.py_func(y0, y1, ks, a @ y1, dt, dense)
+    out = np.zeros(y0.shape[0])
+    stop_kernel._dense_at.py_func(dense, x, out)
+    return out, y1
+
+
+def test_the_continuous_extension_is_the_step_at_its_ends_and_of_order_four_inside():
+    # the events are cut on it: it must end at the step's own state, and its error inside the
+    # step must fall as the fifth power of the step (order four), for a damped oscillator
+    a = np.array([[0.0, 1.0], [-1.0, -0.1]])
+    y0 = np.array([1.0, 0.0])
+    values, vectors = np.linalg.eig(a)
+
+    def exact(t):
+        return (vectors @ np.diag(np.exp(values * t)) @ np.linalg.inv(vectors)).real @ y0
+
+    for dt in (0.4, 0.2):
+        start, _ = _dp5_with_extension(a, y0, dt, 0.0)
+        end, y1 = _dp5_with_extension(a, y0, dt, 1.0)
+        np.testing.assert_allclose(start, y0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(end, y1, rtol=0, atol=1e-15)
+    for x in (0.3, 0.5, 0.77):
+        errors = [np.max(np.abs(_dp5_with_extension(a, y0, dt, x)[0] - exact(x * dt)))
+                  for dt in (0.2, 0.1)]
+        # 32 for order four; 20 leaves room for the next term
+        assert errors[0] / errors[1] > 20.0, (x, errors)
+
+
 def test_brake_delay_coasts_then_stops():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate, delay = 0.3, 0.5
