@@ -97,14 +97,21 @@ def test_set_parameters_accepted_and_rejected(context):
 
 
 def next_diagnostics(probe, command, tries=60):
-    """Command every 50 ms until a new /diagnostics message arrives; return the newest."""
-    seen = len(probe.diagnostics)
+    """
+    Command every 50 ms until a /diagnostics message published after this call arrives.
+
+    Returns the newest of those by publication stamp. Taken by their stamps, not by their
+    arrival: a message published before the call (with the numbers of an earlier command) can
+    arrive after it, and did under load.
+    """
+    since = probe.now()
     for _ in range(tries):
         probe.command(command)
         probe.spin_for(0.05)
-        if len(probe.diagnostics) > seen:
-            break
-    return probe.diagnostics[-1]
+        fresh = [d for d in probe.diagnostics if d[4] > since]
+        if fresh:
+            return max(fresh, key=lambda d: d[4])
+    raise AssertionError(f'no /diagnostics published within {0.05 * tries:g} s of commands')
 
 
 def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
