@@ -750,14 +750,33 @@ def _events(y, hold, n, tau, stiffness, rigid, slipping, signs, rate_scale):
     """
     g = np.empty(n)
     for i in range(n):
-        if slipping[i]:
-            g[i] = y[n + i] * signs[i] / rate_scale
-        elif rigid[i]:
-            g[i] = (tau[i] - abs(hold[i])) / max(tau[i], 1e-300)
+        if slipping[i] or not rigid[i]:
+            g[i] = _state_event_of(y[_state_index(i, n, slipping)], i, tau, stiffness, slipping,
+                                   signs, rate_scale)
         else:
-            limit = tau[i] / stiffness[i]
-            g[i] = (limit - abs(y[2 * n + i])) / limit
+            g[i] = (tau[i] - abs(hold[i])) / max(tau[i], 1e-300)
     return g
+
+
+@numba.njit(cache=True, inline='always')
+def _state_index(i, n, slipping):
+    """Return the state component of joint ``i``'s state event: its rate, or its windup."""
+    return n + i if slipping[i] else 2 * n + i
+
+
+@numba.njit(cache=True, inline='always')
+def _state_event_of(value, i, tau, stiffness, slipping, signs, rate_scale):
+    """
+    Return joint ``i``'s event function from its :func:`_state_index` component's ``value``.
+
+    Slipping: its rate along its slip; a held spring: slip windup minus its windup. One
+    function for the step's end and its continuous extension, so that a crossing solved on the
+    extension is the one :func:`_events` finds there.
+    """
+    if slipping[i]:
+        return value * signs[i] / rate_scale
+    limit = tau[i] / stiffness[i]
+    return (limit - abs(value)) / limit
 
 
 @numba.njit(cache=True)
@@ -1010,7 +1029,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
         if braking:
             y1, k_end, hold_end, step, hit = _locate_event(
                 chain, bodies, work, scratch, y, k1, hold, step, y1, k_end, hold_end, n, tau,
-                stiffness, rigid, slipping, signs, rate_scale, scales, time_scale)
+                stiffness, rigid, slipping, signs, rate_scale, time_scale)
             if hit == RETRY:
                 h = 0.25 * step
                 continue
@@ -1086,7 +1105,7 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
 
 @numba.njit(cache=True)
 def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, hold_hi, n, tau,
-                  stiffness, rigid, slipping, signs, rate_scale, scales, time_scale):
+                  stiffness, rigid, slipping, signs, rate_scale, time_scale):
     """
     Return the step cut at the first event inside it: ``(y_end, dy/dt, hold, step, joint)``.
 
@@ -1130,7 +1149,7 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
     lo, hi = 0.0, 1.0
     y_lo, k_lo, h_lo = y, k1, hold0
     kept_lo = kept_hi = 0
-    for attempt in range(_EVENT_PASSES):
+    for _ in range(_EVENT_PASSES):
         frac = hi
         for i in range(n):
             if g_hi[i] < 0.0:
@@ -1170,10 +1189,8 @@ def _locate_event(chain, bodies, work, scratch, y, k1, hold0, step, y1, k_hi, ho
 @numba.njit(cache=True, inline='always')
 def _state_event(dense, i, n, x, tau, stiffness, slipping, signs, rate_scale):
     """Return joint ``i``'s event function (a state's, see :func:`_events`) at fraction ``x``."""
-    if slipping[i]:
-        return _dense_value(dense, n + i, x) * signs[i] / rate_scale
-    limit = tau[i] / stiffness[i]
-    return (limit - abs(_dense_value(dense, 2 * n + i, x))) / limit
+    return _state_event_of(_dense_value(dense, _state_index(i, n, slipping), x), i, tau,
+                           stiffness, slipping, signs, rate_scale)
 
 
 @numba.njit(cache=True)
