@@ -159,26 +159,21 @@ def main(argv=None):
                           'cpus': os.cpu_count()}, 'n': args.n, 'hold': args.hold,
               'joint_period': args.joint_period}
     clock = time.thread_time if args.thread_time else time.perf_counter
+    zones = not args.no_zones
     print(f'{"estimator":<12}{"commands":<10}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
-    for name in args.estimators:
-        for kind in ('random', 'held'):
-            if kind == 'random':
-                t = measure(name, args.n, args.seed, not args.no_zones, clock)
-                key = f'core_{name}'
-            else:
-                t = measure_held(name, args.n, args.seed, args.hold, args.joint_period,
-                                 not args.no_zones, clock)
-                key = f'core_{name}_held'
-            result[f'{key}_median_us'] = float(np.median(t))
-            result[f'{key}_p99_us'] = float(np.percentile(t, 99))
-            print(f'{name:<12}{kind:<10}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}'
-                  f'{np.mean(t):>12.1f}')
-    if args.monitor:
-        t = measure_monitor(args.n, args.seed, not args.no_zones, clock)
-        result['monitor_median_us'] = float(np.median(t))
-        result['monitor_p99_us'] = float(np.percentile(t, 99))
-        print(f'{"monitor":<12}{"moving":<10}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}'
+
+    def report(name, kind, key, t):
+        result[f'{key}_median_us'] = float(np.median(t))
+        result[f'{key}_p99_us'] = float(np.percentile(t, 99))
+        print(f'{name:<12}{kind:<10}{np.median(t):>12.1f}{np.percentile(t, 99):>12.1f}'
               f'{np.mean(t):>12.1f}')
+
+    for name in args.estimators:
+        report(name, 'random', f'core_{name}', measure(name, args.n, args.seed, zones, clock))
+        report(name, 'held', f'core_{name}_held',
+               measure_held(name, args.n, args.seed, args.hold, args.joint_period, zones, clock))
+    if args.monitor:
+        report('monitor', 'moving', 'monitor', measure_monitor(args.n, args.seed, zones, clock))
     print(json.dumps(result))
     return 0
 

@@ -38,6 +38,9 @@ ROUNDS = 5
 # shows the node's machinery (rclpy, executor, timers, DDS) rather than braked_stop's compute.
 # It predicts no path, so it runs on the config without the payload bay's keep-out zones.
 PAPER = ('estimator:=paper',)
+# the runs with targets against the relay (at 1 kHz the governor answers the newest command
+# and counts the rest: no latency target there)
+TARGET_RUNS = ('100hz', '100hz_loaded')
 NODES = {'governor': ('governor', ()), 'governor_paper': ('governor', PAPER),
          'relay': ('relay', ())}
 
@@ -195,9 +198,7 @@ def targets(runs: dict) -> dict:
     """
     out = {}
     for governor in ('governor', 'governor_paper'):
-        # at 1 kHz the governor answers the newest command and counts the rest: no latency
-        # target against the relay
-        for tag in ('100hz', '100hz_loaded'):
+        for tag in TARGET_RUNS:
             g, r = runs.get(f'{governor}_{tag}'), runs.get(f'relay_{tag}')
             if not g or not r or not g.get('max_ms') or not r.get('max_ms'):
                 continue
@@ -251,7 +252,7 @@ def table(r: dict) -> str:
     rows += ['', '| against the relay of the run: p50 [ms] (<= 1.2x + 0.5) / p99, p99.9, max '
              'ratios (<= 1.5, 1.5, 2) / lost (<= relay + 10 per 10,000) | governor (braked_stop) '
              '| governor (paper) |', '|---|---|---|']
-    for tag in ('100hz', '100hz_loaded'):
+    for tag in TARGET_RUNS:
         cells = []
         for name in ('governor', 'governor_paper'):
             t = r['targets'].get(f'{name}_{tag}', {})
