@@ -2,14 +2,15 @@
 
 import math
 
+import box_check
 from helpers import chain_urdf, CONFIG_1, CONFIG_2, srms_governor
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from rms_rate_governor.core import stop_kernel
-from rms_rate_governor.core.braked_stop import BrakedStop, FloatingChain, parameter_sets
-from rms_rate_governor.core.governor import build_governor, urdf_text
+from rms_rate_governor.core.braked_stop import BrakedStop, FloatingChain, limits_of
+from rms_rate_governor.core.governor import build_governor, OK, urdf_text
 from rms_rate_governor.core.kernels import damped_pinv
 from rms_rate_governor.core.mass import MassProperties
 from rms_rate_governor.core.model import ArmModel
@@ -134,10 +135,11 @@ def test_brake_delay_coasts_then_stops():
     assert angle == pytest.approx(rate * delay + 5.0 * rate ** 2 / 40.0, rel=1e-9)
 
 
-def test_a_spring_winds_up_then_rings_within_its_energy():
-    # A spring k between brake and link: the link travels the rigid stop plus tau / (2 k) (the
-    # spring's energy at the slip torque, tau^2 / (2 k), comes out of the brake's work) and then
-    # swings about the brake side with amplitude tau / k.
+def test_a_spring_adds_its_wind_up_at_the_slip_torque_to_the_rigid_stop():
+    # A spring k between brake and link: while the brake slips the spring carries the slip
+    # torque, wound by tau / k, and its energy there, tau^2 / (2 k), comes out of the brake's
+    # work; so the link's largest angle is the rigid stop plus tau / (2 k) (the ringing about
+    # the held brake that follows swings no farther: asserted by the largest angle alone).
     chain, bodies, tau = _one_joint(20.0, 4.9)
     k, rate = 2000.0, 0.3
     rigid = 5.0 * rate ** 2 / 40.0
@@ -204,46 +206,130 @@ def test_brake_delay_in_the_simulator():
     assert result.stopped and 0.98 <= ratio <= 1.0
 
 
-def test_the_error_bound_is_carried_into_the_stop():
+@pytest.mark.parametrize('q, axis', [(CONFIG_2, 1), (CONFIG_1, 0), (CONFIG_2, 5)])
+def test_the_error_bound_covers_a_much_finer_integration(q, axis):
+    # the vouched stop is the finer run plus its difference to the coarser one; a run with
+    # every step limit a quarter and a local tolerance 4^5 times smaller (its error some
+    # thousand times the finer run's below) must lie within that bound, travel, rotation,
+    # time and each zone's closest distance alike
     governor = srms_governor(estimator='braked_stop')
-    state = governor.arm.state(CONFIG_2)
-    found = governor.allowed(state, damped_pinv(state.jacobian, 1e-6), np.eye(6)[1]).estimate
-    stop = found.stop
-    # the vouched travel is the finer run's plus the difference to the coarser run
-    assert stop.stopped and stop.distance_error > 0.0
-    assert stop.distance <= governor.config.stop_distance
-    assert stop.angle <= governor.config.stop_angle
-
-
-def test_no_parameter_set_in_the_tolerance_box_stops_longer_than_the_chosen_corner():
-    # At the speed the worst corner allows, random parameter sets inside the declared box stop
-    # within the limit, by the same integration (the corner: from the weakest brakes and
-    # heaviest bodies, each brake and mass flipped to its other end where that stops longer,
-    # and the payload-CoM corner of most kinetic energy).
-    tol = {'brake_torque_tolerance': [0.1], 'payload_mass_tolerance': 0.05,
-           'base_mass_tolerance': 0.05, 'payload_com_tolerance': 0.2}
-    governor = srms_governor(estimator='braked_stop', **tol)
     cfg = governor.config
     stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
-    rng = np.random.default_rng(7)
-    for q, axis in ((CONFIG_1, 0), (CONFIG_2, 1), (CONFIG_2, 4)):
-        state = governor.arm.state(q)
-        qdot = damped_pinv(state.jacobian, 1e-6) @ np.eye(6)[axis]
+    qdot = damped_pinv(governor.arm.state(q).jacobian, 1e-6) @ np.eye(6)[axis]
+    found = stopper.safe_scale(cfg, q, qdot)
+    stop = found.stop
+    assert found.scale > 0.0 and stop.stopped and stop.distance_error > 0.0
+    pset = stopper.parameter_sets(cfg, qdot, q)[0]
+    finest = stopper.run(pset, q, found.scale * qdot, cfg.stiffness, cfg.brake_delay,
+                         stop.time, limits_of(cfg), 0.25, stopper.zones(cfg))
+    assert finest.stopped
+    for value, error, truth in ((stop.distance, stop.distance_error, finest.distance),
+                                (stop.angle, stop.angle_error, finest.angle),
+                                (stop.time, stop.time_error, finest.time)):
+        assert abs(value - error - truth) <= error, (value, error, truth)
+    # the zones' closest distances: the bound below the finer run's is below the finest's
+    assert np.all(stop.clearance[1] <= finest.clearance[1] + 1e-12)
+    assert stop.clearance.shape[1] == cfg.keepout_boxes.size // 6 + \
+        cfg.keepout_half_spaces.size // 6
+
+
+# Directions whose worst corner no single pass of flips finds (bench/box_corners.py --seed 3:
+# random 10, 21, 24 and 46; before every corner was vouched for, the speed allowed along them at
+# brakes +-20 % let a corner stop at 1.053, 1.020, 1.109 and 1.028 of the limits)
+_BOX_CASES = {
+    'config 1, x': (CONFIG_1, np.eye(6)[0]),
+    'random 10': ([-0.10628321340322877, 0.905847003723955, -1.9610523431579905,
+                   0.26925762278993215, -0.686589739210052, 1.7951204705961823],
+                  [0.3919628451038753, 0.7227854832895632, -0.5691627826939742, 0.0, 0.0, 0.0]),
+    'random 21': ([-2.8195470025698586, 1.6032053531816433, -1.8021208830433506,
+                   -1.370008445403638, -1.3593507275619134, 4.462386150520653],
+                  [0.0, 0.0, 0.0, -0.061683156642077415, 0.5530860656962228,
+                   -0.8308375245012363]),
+    'random 24': ([-2.6767057506919993, 2.201047554427366, -1.7868991945188384,
+                   0.8545549032704978, -1.8733913923491474, -0.7976479951635076],
+                  [-0.827995081907023, -0.016701479027746498, 0.5604865787296499, 0.0, 0.0,
+                   0.0]),
+    'random 46': ([2.0602146884503503, 0.8823673906463418, -1.4594661089819154,
+                   -1.278416786878105, 0.31880579838592826, -6.923373747246323],
+                  [0.5171729315305902, 0.5463221845552941, -0.6588355102412032, 0.0, 0.0, 0.0]),
+}
+
+
+@pytest.mark.parametrize('brakes', [0.1, 0.2])
+def test_every_corner_of_the_tolerance_box_is_within_at_the_allowed_speed(brakes):
+    # every corner (2^6 brakes x 2 payload masses, built here, not by the estimator) and points
+    # inside the box, each by its own vouched stop at the allowed speed, with the zones of the
+    # bundled config: none over its limits
+    governor = srms_governor(estimator='braked_stop', brake_torque_tolerance=[brakes],
+                             payload_mass_tolerance=0.05)
+    cfg = governor.config
+    assert cfg.keepout_boxes.size > 0
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    sets = box_check.corners(stopper, cfg)
+    assert len(sets) == 128
+    rng = np.random.default_rng(11)
+    for name, (q, twist) in _BOX_CASES.items():
+        q = np.asarray(q, dtype=float)
+        qdot = damped_pinv(governor.arm.state(q).jacobian, 1e-6) @ np.asarray(twist)
         found = stopper.safe_scale(cfg, q, qdot)
-        # the corner: each joint's brake at one end (a sign per joint), the masses at theirs
-        assert found.scale > 0.0 and found.binding.startswith('brakes ')
+        assert found.scale > 0.0, (name, found.reason)
+        at = found.scale * qdot
+        uses = box_check.uses(stopper, cfg, q, at, sets, found.stop.time)
+        inside = box_check.uses(stopper, cfg, q, at, box_check.interior(stopper, cfg, rng, 4),
+                                found.stop.time)
+        assert np.max(uses) <= 1.0 and np.max(inside) <= 1.0, (name, np.max(uses))
+        # the search is not conservative for nothing: some corner comes within 2 % of a limit
+        assert np.max(uses) >= 0.98, (name, np.max(uses))
+        # the corner the search names is one of the box's, and /diagnostics says it
+        assert found.binding.startswith('brakes ') and 'payload mass' in found.binding
         assert set(found.binding.split()[1]) <= {'+', '-'}
-        worst = parameter_sets(stopper.chain, cfg, qdot, q)[0]
-        for _ in range(12):
-            bodies = stopper.chain.bodies(cfg.base, cfg.payload,
-                                          1.0 + rng.uniform(-0.05, 0.05),
-                                          1.0 + rng.uniform(-0.05, 0.05),
-                                          rng.uniform(-0.2, 0.2, 3))
-            torques = cfg.brake_torques * (1.0 + rng.uniform(-0.1, 0.1, 6))
-            sample = type(worst)('sample', torques, bodies)
-            stop = stopper.run(sample, q, found.scale * qdot, cfg.stiffness, 0.0, 30.0)
-            assert stop.stopped
-            assert stop.distance <= cfg.stop_distance and stop.angle <= cfg.stop_angle
+
+
+def test_two_brakes_together_stop_longer_than_either_alone():
+    # along random 46 at brakes +-20 %: from the weakest brakes, a strong wrist-pitch brake alone
+    # shortens the stop and a strong wrist-yaw brake lengthens it, and both together lengthen it
+    # more than the yaw brake alone: the worst corner, which one pass of flips in joint order
+    # (keeping each that lengthens the stop) does not reach. The allowed speed keeps it within.
+    governor = srms_governor(estimator='braked_stop', brake_torque_tolerance=[0.2],
+                             payload_mass_tolerance=0.05)
+    cfg = governor.config
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    q, twist = (np.asarray(x, dtype=float) for x in _BOX_CASES['random 46'])
+    qdot = damped_pinv(governor.arm.state(q).jacobian, 1e-6) @ twist
+    found = stopper.safe_scale(cfg, q, qdot)
+    sets = dict(box_check.corners(stopper, cfg))
+    heavy = ' payload +0.05 base +0 com +0,+0,+0'
+    names = ['------', '---+--', '----+-', '---++-']
+    uses = box_check.uses(stopper, cfg, q, found.scale * qdot,
+                          [(n, sets[n + heavy]) for n in names], found.stop.time)
+    weakest, pitch, yaw, both = uses
+    assert pitch < weakest < yaw < both <= 1.0
+    assert found.binding.startswith('brakes ---++- 20 %')
+
+
+def test_the_motion_monitor_takes_the_corner_that_bound_the_command():
+    # the monitor predicts the present motion's stop with the corner the command path found
+    # worst, not the weakest brakes (along random 46 the two stop 3.6 % apart)
+    governor = srms_governor(estimator='braked_stop', brake_torque_tolerance=[0.2],
+                             payload_mass_tolerance=0.05, max_linear_speed=1.0)
+    cfg = governor.config
+    q, twist = (np.asarray(x, dtype=float) for x in _BOX_CASES['random 46'])
+    state = governor.arm.state(q)
+    jinv = damped_pinv(state.jacobian, 1e-6)
+    allowed = governor.allowed(state, jinv, twist)
+    assert allowed.binding == 'estimator'
+    motion = jinv @ (allowed.scale * twist)
+    margin = governor.stop_margin(q, motion)
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    sets = dict(box_check.corners(stopper, cfg))
+    heavy = ' payload +0.05 base +0 com +0,+0,+0'
+    bound = allowed.estimate.bound_by.split()[1]
+    worst, weakest = box_check.uses(stopper, cfg, q, motion,
+                                    [(n, sets[n + heavy]) for n in (bound, '------')],
+                                    margin.stop_time_s)
+    assert weakest < worst - 0.03
+    assert margin.travel_use == pytest.approx(worst, abs=1e-3)
+    assert margin.level == OK and worst <= 1.0
 
 
 def test_a_direction_at_any_length_gets_the_same_speed():

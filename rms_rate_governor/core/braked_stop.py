@@ -15,19 +15,21 @@ error (see :meth:`BrakedStop.vouch`). So the allowed speed carries its own numer
 bound, and no ``speed_margin`` is needed for it.
 
 Declared tolerances (``brake_torque_tolerance``, ``payload_mass_tolerance``,
-``payload_com_tolerance``, ``base_mass_tolerance``) are taken at a worst corner of their box,
-found by coordinate ascent: from the weakest brakes, the heaviest payload and base (the stop's
-kinetic energy at a given tool speed grows with each mass) and the payload-CoM corner with the
-most kinetic energy at the commanded joint rates, each brake and mass is flipped to its other
-end where that lengthens the stop; the weakest brakes alone are not always the worst.
-``test_braked_stop.py`` samples the box to show that no other parameter set inside it stops
-longer at the commands it tries.
+``payload_com_tolerance``, ``base_mass_tolerance``) span a box of parameter sets, and the speed
+is vouched for at every one of its corners (:func:`parameter_sets`): no order of the box's ends
+is the worst for every motion (a stronger brake on one joint can pass the motion on to others,
+and two flips together can lengthen a stop that each alone shortens), so none is assumed. The
+speed is iterated on one corner, then every corner is integrated at it, and the iteration moves
+to any that stops beyond the acceptance band; the vouched runs of all of them must be within.
+``test_braked_stop.py`` integrates every corner, built on its own, and points inside the box at
+the allowed speed.
 
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
 
 from collections import namedtuple, OrderedDict
 from dataclasses import dataclass, field, replace
+import itertools
 import math
 from typing import List, Optional, Sequence, Tuple
 
@@ -64,6 +66,8 @@ _BAND = 0.007
 _MAX_RUNS = 8
 # vouched runs tried before giving up
 _VOUCH_TRIES = 4
+# rounds of the iteration on the speed, each on the corner found worst by the one before
+_CORNER_ROUNDS = 4
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
 # answers kept for questions asked again (joint positions and direction equal to the last bit)
 _RECENT = 8
@@ -252,6 +256,7 @@ class SafeScale:
     :param runs: integrated stops it took
     :param reason: why nothing is allowed, when ``scale`` is 0
     :param limit: the limit the vouched stop uses most (:func:`binding_limit`)
+    :param corner: the parameter set of ``binding`` (None when nothing is allowed)
     """
 
     scale: float
@@ -260,6 +265,7 @@ class SafeScale:
     runs: int
     reason: str = ''
     limit: str = ''
+    corner: Optional[ParameterSet] = None
 
 
 class FloatingChain:
@@ -340,47 +346,78 @@ class FloatingChain:
 def parameter_sets(chain: FloatingChain, config, qdot: np.ndarray, q: np.ndarray
                    ) -> List[ParameterSet]:
     """
-    Return the parameter sets whose stops vouch for a speed: the worst corner of the box.
+    Return every corner of the declared tolerance box, the likeliest worst first.
 
-    With no tolerance declared that is the nominal set.
+    A corner takes each declared tolerance at one end: each brake whose tolerance is above
+    zero, the payload's and the base's mass, and each coordinate of the payload's CoM. So there
+    are ``2^(m + p + b + 3 c)`` of them, ``m`` the brakes with a tolerance and ``p, b, c`` one
+    each for a declared payload-mass, base-mass and payload-CoM tolerance (128 for the SRMS
+    with brakes and payload mass). With no tolerance declared the one set is the nominal one.
+
+    The first is where the search for a speed starts (it is vouched for like every other): the
+    weakest brakes, the heaviest payload and base, and the payload-CoM corner with the most
+    kinetic energy at ``qdot``. Its choice changes the iteration's path, never which corners
+    are vouched for.
 
     :param config: the governor's configuration
-    :param qdot: the direction's joint rates (for the payload-CoM corner)
+    :param qdot: the direction's joint rates (for the first corner's payload CoM)
     :param q: the configuration
     """
-    tau = np.asarray(config.brake_torques, dtype=float)
-    low = tau * (1.0 - np.asarray(config.brake_tolerance, dtype=float))
-    base_f = 1.0 + config.base_mass_tolerance
-    payload_f = 1.0 + config.payload_mass_tolerance
+    corners = box_corners(chain, config)
     com_tol = config.payload_com_tolerance
-    parts = []
-    if np.any(config.brake_tolerance > 0.0):
-        # a sign per joint: the end of its tolerance; the magnitudes after
-        parts.append('brakes ' + '-' * len(tau) + ' ' +
-                     '/'.join(f'{100 * t:g}' for t in
-                              sorted(set(config.brake_tolerance.tolist()))) + ' %')
-    if config.payload_mass_tolerance > 0.0:
-        parts.append(f'payload mass +{100 * config.payload_mass_tolerance:g} %')
-    if config.base_mass_tolerance > 0.0:
-        parts.append(f'base mass +{100 * config.base_mass_tolerance:g} %')
-    shift = np.zeros(3)
+    first = 0
     if com_tol > 0.0:
         best = -math.inf
-        for corner in np.array(np.meshgrid(*[(-com_tol, com_tol)] * 3)).T.reshape(-1, 3):
-            bodies = chain.bodies(config.base, config.payload, base_f, payload_f, corner)
-            h, _ = chain.dynamics(bodies, q, np.zeros_like(q))
+        for k, corner in enumerate(corners):
+            if np.any(corner.torques > config.brake_torques * (1.0 - config.brake_tolerance)) or \
+                    corner.payload_factor < 1.0 or corner.base_factor < 1.0:
+                continue
+            h, _ = chain.dynamics(corner.bodies, q, np.zeros_like(q))
             energy = float(qdot @ h @ qdot)
             if energy > best:
-                best, shift = energy, corner
-        parts.append('payload CoM ' + ', '.join(f'{s:+g}' for s in shift) + ' m')
-    bodies = chain.bodies(config.base, config.payload, base_f, payload_f, shift)
-    return [ParameterSet('; '.join(parts) if parts else 'nominal', low, bodies, base_f,
-                         payload_f, tuple(float(x) for x in shift))]
+                best, first = energy, k
+    return [corners[first]] + corners[:first] + corners[first + 1:]
 
 
-def _has_tolerance(config) -> bool:
-    return bool(np.any(config.brake_tolerance > 0.0) or config.payload_mass_tolerance > 0.0 or
-                config.base_mass_tolerance > 0.0)
+def box_corners(chain: FloatingChain, config) -> List[ParameterSet]:
+    """
+    Return the corners of the declared box (:func:`parameter_sets`), in a fixed order.
+
+    The first is the weakest brakes with the heaviest payload and base and the payload CoM
+    shifted by ``-tol`` on every axis; the order does not depend on the motion.
+    """
+    tau = np.asarray(config.brake_torques, dtype=float)
+    tol = np.asarray(config.brake_tolerance, dtype=float)
+    flipped = [i for i in range(len(tau)) if tol[i] > 0.0]
+    payload = (1.0 + config.payload_mass_tolerance, 1.0 - config.payload_mass_tolerance) \
+        if config.payload_mass_tolerance > 0.0 else (1.0,)
+    base = (1.0 + config.base_mass_tolerance, 1.0 - config.base_mass_tolerance) \
+        if config.base_mass_tolerance > 0.0 else (1.0,)
+    com_tol = config.payload_com_tolerance
+    shifts = list(itertools.product((-com_tol, com_tol), repeat=3)) if com_tol > 0.0 else \
+        [(0.0, 0.0, 0.0)]
+    sizes = '/'.join(f'{100 * t:g}' for t in sorted(set(tol[flipped].tolist())))
+    corners = []
+    for payload_f, base_f, shift in itertools.product(payload, base, shifts):
+        bodies = chain.bodies(config.base, config.payload, base_f, payload_f, shift)
+        masses = []
+        if config.payload_mass_tolerance > 0.0:
+            masses.append(f'payload mass {100 * (payload_f - 1.0):+g} %')
+        if config.base_mass_tolerance > 0.0:
+            masses.append(f'base mass {100 * (base_f - 1.0):+g} %')
+        if com_tol > 0.0:
+            masses.append('payload CoM ' + ', '.join(f'{c:+g}' for c in shift) + ' m')
+        for ends in itertools.product((-1.0, 1.0), repeat=len(flipped)):
+            torques = tau.copy()
+            signs = ['-'] * len(tau)
+            for i, end in zip(flipped, ends):
+                torques[i] = tau[i] * (1.0 + end * tol[i])
+                signs[i] = '+' if end > 0.0 else '-'
+            parts = [f'brakes {"".join(signs)} {sizes} %'] if flipped else []
+            label = '; '.join(parts + masses) or 'nominal'
+            corners.append(ParameterSet(label, torques, bodies, base_f, payload_f,
+                                        tuple(float(c) for c in shift)))
+    return corners
 
 
 def _ratio(stop: Stop, limits: Limits) -> float:
@@ -404,6 +441,7 @@ class BrakedStop:
         self._zones = stop_kernel.NO_ZONES
         self._recent: 'OrderedDict[Tuple[bytes, bytes], SafeScale]' = OrderedDict()
         self._recent_for = None
+        self._worst: Optional[ParameterSet] = None
 
     def zones(self, config) -> stop_kernel.Zones:
         """Return :func:`zones_of`, kept while the configuration is the same object."""
@@ -412,11 +450,11 @@ class BrakedStop:
         return self._zones
 
     def parameter_sets(self, config, qdot: np.ndarray, q: np.ndarray) -> List[ParameterSet]:
-        """Return :func:`parameter_sets`, kept while the configuration and its box are fixed."""
+        """Return :func:`parameter_sets`; the corners are kept while the configuration is."""
+        if self._sets_for is not config:
+            self._sets, self._sets_for = box_corners(self.chain, config), config
         if config.payload_com_tolerance > 0.0:
             return parameter_sets(self.chain, config, qdot, q)
-        if self._sets_for is not config:
-            self._sets, self._sets_for = parameter_sets(self.chain, config, qdot, q), config
         return self._sets
 
     def run(self, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
@@ -495,6 +533,7 @@ class BrakedStop:
         if self._recent_for is not config:
             self._recent.clear()
             self._recent_for = config
+            self._worst = None
         key = (q.tobytes(), unit.tobytes())
         found = self._recent.get(key)
         if found is None:
@@ -502,7 +541,20 @@ class BrakedStop:
             self._recent[key] = found
             if len(self._recent) > _RECENT:
                 self._recent.popitem(last=False)
+        if found.corner is not None:
+            self._worst = found.corner
         return replace(found, scale=found.scale / length)
+
+    def worst_corner(self, config, qdot: np.ndarray, q: np.ndarray) -> ParameterSet:
+        """
+        Return the corner that bound the last speed allowed under ``config``.
+
+        The first of :func:`parameter_sets` at ``(q, qdot)`` before any was allowed, or after
+        the configuration changed.
+        """
+        if self._recent_for is config and self._worst is not None:
+            return self._worst
+        return self.parameter_sets(config, qdot, q)[0]
 
     def _safe_scale(self, config, q: np.ndarray, qdot_unit: np.ndarray) -> SafeScale:
         """Return :meth:`safe_scale` for joint rates whose largest is 1."""
@@ -514,7 +566,7 @@ class BrakedStop:
         sets = self.parameter_sets(config, qdot_unit, q)
         # first guess: the frozen-inertia stop (exact phase by phase), at the speed it allows;
         # each run then gives the stop time per unit scale that sets the next run's step
-        scale, t_unit = self._frozen_guess(sets, q, qdot_unit, d_lim, a_lim)
+        scale, t_unit = self._frozen_guess(sets[:1], q, qdot_unit, d_lim, a_lim)
         if not scale > 0.0:
             return SafeScale(0.0, None, sets[0].label, 0,
                              'braked_stop found no stop along the command (frozen inertia)')
@@ -539,25 +591,27 @@ class BrakedStop:
             return ratios[k], found, k
 
         runs = 0
-        refined = not _has_tolerance(config)
-        while True:
+        # the speed of the first corner, then every corner at it: while another corner stops
+        # beyond the acceptance band, the speed is iterated on that one (the corners are
+        # enumerated, since no order of the box's ends is the worst for every motion: a
+        # stronger brake on one joint can pass the motion on to others, and two flips
+        # together can lengthen a stop that each alone shortens)
+        candidate = sets[:1]
+        for _ in range(_CORNER_ROUNDS):
             scale, dt, found, runs, t_unit, early = self._iterate(
-                sets, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for, limits)
+                candidate, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for,
+                limits)
             if early is not None:
                 return early
-            if refined:
+            if len(sets) == 1:
                 break
-            # the weakest brakes and heaviest bodies are not always the worst corner: a stronger
-            # brake on one joint can pass the motion on to others. Flip each joint's brake, and
-            # each mass, to the other end of its tolerance, one at a time, keeping every flip
-            # that lengthens the stop at this speed; then iterate on the speed again.
-            refined = True
-            corner, tried = self._worse_corner(config, sets[0], q, scale * qdot_unit, stiffness,
-                                               delay, dt, limits, zones)
-            runs += tried
-            if corner is None:
+            ratio, found, k = worst(scale, dt, False, None, sets)
+            runs += len(sets)
+            if found[k].stopped and not found[k].too_fast and (
+                    sets[k] is candidate[0] or abs(ratio - _AIM) <= _BAND):
                 break
-            sets = [corner]
+            candidate = [sets[k]]
+            found = None
         # vouch: the finer integration plus the error bound must be inside
         vouched = []
         for _ in range(_VOUCH_TRIES):
@@ -571,7 +625,7 @@ class BrakedStop:
                                  'braked_stop found no stop along the command')
             if ratio <= 1.0:
                 return SafeScale(scale, stops[k], sets[k].label, runs,
-                                 limit=binding_limit(stops[k], limits))
+                                 limit=binding_limit(stops[k], limits), corner=sets[k])
             # the next try: the secant through the vouched runs (a zone's error bound need not
             # shrink with the square of the speed), from the square law for the first
             vouched.append((scale, ratio))
@@ -641,64 +695,6 @@ class BrakedStop:
             scale = _next_scale(history)
         # not converged: vouch for the last scale proposed
         return scale, dt_for(scale, t_unit), None, runs, t_unit, None
-
-    def _worse_corner(self, config, pset: ParameterSet, q, qdot, stiffness, delay, dt,
-                      limits, zones) -> Tuple[Optional[ParameterSet], int]:
-        """
-        Return a corner of the tolerance box that stops longer than ``pset`` at ``qdot``.
-
-        Coordinate ascent over the box's corners from ``pset``: each joint's brake, then the
-        payload's and the base's mass, flipped to the other end of its tolerance when that
-        lengthens the stop. None when no flip does.
-
-        :returns: ``(corner or None, stops run)``
-        """
-        chain = self.chain
-        tau = np.asarray(config.brake_torques, dtype=float)
-        tol = np.asarray(config.brake_tolerance, dtype=float)
-        current = pset
-        best = _ratio(self.run(current, q, qdot, stiffness, delay, dt, limits, zones=zones),
-                      limits)
-        tried = 1
-        changed = False
-        flips = [('brake', i) for i in range(len(tau)) if tol[i] > 0.0]
-        if config.payload_mass_tolerance > 0.0:
-            flips.append(('payload', -1))
-        if config.base_mass_tolerance > 0.0:
-            flips.append(('base', -1))
-        for kind, i in flips:
-            torques = current.torques.copy()
-            base_f, payload_f = current.base_factor, current.payload_factor
-            if kind == 'brake':
-                low, high = tau[i] * (1.0 - tol[i]), tau[i] * (1.0 + tol[i])
-                torques[i] = high if torques[i] <= low else low
-            elif kind == 'payload':
-                payload_f = 2.0 - payload_f
-            else:
-                base_f = 2.0 - base_f
-            bodies = chain.bodies(config.base, config.payload, base_f, payload_f,
-                                  current.com_shift)
-            trial = ParameterSet('', torques, bodies, base_f, payload_f, current.com_shift)
-            stop = self.run(trial, q, qdot, stiffness, delay, dt, limits, zones=zones)
-            tried += 1
-            ratio = _ratio(stop, limits) if stop.stopped else math.inf
-            if ratio > best:
-                best, current, changed = ratio, trial, True
-        if not changed:
-            return None, tried
-        parts = []
-        if np.any(tol > 0.0):
-            signs = ''.join('+' if t > b else '-' for t, b in zip(current.torques, tau))
-            sizes = '/'.join(f'{100 * t:g}' for t in sorted(set(tol.tolist())))
-            parts.append(f'brakes {signs} {sizes} %')
-        if config.payload_mass_tolerance > 0.0:
-            parts.append(f'payload mass {100 * (current.payload_factor - 1.0):+g} %')
-        if config.base_mass_tolerance > 0.0:
-            parts.append(f'base mass {100 * (current.base_factor - 1.0):+g} %')
-        if config.payload_com_tolerance > 0.0:
-            parts.append('payload CoM ' + ', '.join(f'{c:+g}' for c in current.com_shift) +
-                         ' m')
-        return replace(current, label='; '.join(parts)), tried
 
 
 def _next_scale(history: List[Tuple[float, float]]) -> float:

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import kernels
 from . import stop_kernel
-from .braked_stop import BrakedStop, FloatingChain, limits_of, parameter_sets, stop_uses
+from .braked_stop import BrakedStop, FloatingChain, limits_of, stop_uses
 from .model import ArmModel, ArmState
 from .paper import Estimate, estimate_of, paper_record
 from .params import GovernorConfig
@@ -273,10 +273,12 @@ class Governor:
         """
         Predict the braked stop of the arm's present motion and its use of each limit.
 
-        One stop of the ``braked_stop`` model from ``(q, qdot)`` with the worst parameter set of
-        the declared box at these rates (:func:`~.braked_stop.parameter_sets`, without the
-        coordinate ascent), its error bound included; the brake delay, the springs, the zones
-        and the payload box as configured. It runs whichever estimator governs the commands.
+        One stop of the ``braked_stop`` model from ``(q, qdot)``, its error bound included;
+        the brake delay, the springs, the zones and the payload box as configured. Its
+        parameter set is the corner of the declared box whose stop bound the command path's
+        last allowed speed (:meth:`~.braked_stop.BrakedStop.worst_corner`; the first of
+        :func:`~.braked_stop.parameter_sets` before any, or under the ``paper`` estimator).
+        It runs whichever estimator governs the commands.
 
         :param q: joint positions [rad]
         :param qdot: joint velocities [rad/s]
@@ -294,7 +296,7 @@ class Governor:
         if not np.any(qdot):
             return StopMargin(0.0, 0.0, 0.0, 0.0, math.inf,
                               0.0, 0.0, reason='at rest')
-        pset = parameter_sets(stopper.chain, cfg, qdot, q)[0]
+        pset = stopper.worst_corner(cfg, qdot, q)
         _, _, t_frozen = stop_kernel.frozen_stop(stopper.chain.chain, pset.bodies, q, qdot,
                                                  pset.torques)
         dt = (t_frozen if math.isfinite(t_frozen) and t_frozen > 0.0 else 1.0) + \

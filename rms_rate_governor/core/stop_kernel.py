@@ -644,6 +644,11 @@ _DP_A = ((0.2, 0.0, 0.0, 0.0, 0.0), (3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0),
 _DP_B = (35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0)
 _DP_E = (71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
          22.0 / 525.0, -1.0 / 40.0)
+# golden-section search for a peak inside a step: the ratio and the bracket's reductions
+_GOLDEN = 0.6180339887498949
+_PEAK_ITERATIONS = 40
+# the fraction of a step before its end where the excursion's slope there is taken
+_SLOPE_PROBE = 1e-7
 # The pair's continuous extension of order four (Dormand and Prince; Shampine's coefficients,
 # as in Hairer, Norsett and Wanner's DOPRI5): the weights of the stages in the last term.
 _DP_D = (-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
@@ -795,6 +800,47 @@ def _excursion(chain, work, q, p0, r0):
     return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), math.acos(max(-1.0, min(1.0, cos)))
 
 
+@numba.njit(cache=True, inline='always')
+def _hermite_into(y, y1, n, step, x, out):
+    """Fill ``out`` with the positions of the step's cubic Hermite at its fraction ``x``."""
+    u = 1.0 - x
+    h00, h10 = (1.0 + 2.0 * x) * u * u, x * u * u * step
+    h01, h11 = x * x * (3.0 - 2.0 * x), -x * x * u * step
+    for i in range(n):
+        out[i] = h00 * y[i] + h10 * y[n + i] + h01 * y1[i] + h11 * y1[n + i]
+
+
+@numba.njit(cache=True)
+def _peak(chain, work, y, y1, n, step, p0, r0, which, probe):
+    """
+    Return the largest distance (``which`` 0) or angle (1) of the tool along a step.
+
+    Golden-section search on the positions' cubic Hermite (the one whose middle the step
+    samples), for a step whose middle sample is above both ends: the peak inside it, to
+    :data:`_PEAK_ITERATIONS` reductions of the bracket (a fraction of the step below 1e-8).
+    """
+    lo, hi = 0.0, 1.0
+    a, b = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+    _hermite_into(y, y1, n, step, a, probe)
+    fa = _excursion(chain, work, probe, p0, r0)[which]
+    _hermite_into(y, y1, n, step, b, probe)
+    fb = _excursion(chain, work, probe, p0, r0)[which]
+    best = max(fa, fb)
+    for _ in range(_PEAK_ITERATIONS):
+        if fa >= fb:
+            hi, b, fb = b, a, fa
+            a = hi - _GOLDEN * (hi - lo)
+            _hermite_into(y, y1, n, step, a, probe)
+            fa = _excursion(chain, work, probe, p0, r0)[which]
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + _GOLDEN * (hi - lo)
+            _hermite_into(y, y1, n, step, b, probe)
+            fb = _excursion(chain, work, probe, p0, r0)[which]
+        best = max(best, fa, fb)
+    return best
+
+
 @numba.njit(cache=True)
 def _spring_periods(h, stiffness, rigid):
     """Return the periods of the fastest and slowest spring modes (rigid joints held) [s]."""
@@ -939,6 +985,13 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
         the start, a lower bound of its minimum along the stop, and its minimum over the
         samples [m].
 
+    The excursion is sampled at every step's middle (the positions' cubic Hermite) and end;
+    where the middle is above both ends, or the excursion rises at the step's start and falls at
+    its end (its slope there from a sample 1e-7 of the step before the end), the peak inside
+    the step is located on that cubic (golden section). So a peak between samples is not
+    missed by the fine and the coarse run alike, which the difference of the two could not
+    bound; what is assumed is at most one peak of each excursion per step.
+
     The clearance is sampled where the excursion is (every step's middle and end). Between two
     samples ``dt / 2`` apart, with distances ``d_a``, ``d_b`` and the points' speed at most ``u``
     (the largest of the step's three samples), the distance is at least
@@ -969,6 +1022,9 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
     clear[1] = clear[0]
     clear[2] = clear[0]
     speed_mid = speed_end = 0.0
+    # the excursion at the step's start, middle and end
+    d_start = a_start = d_half = a_half = 0.0
+    d_rises = a_rises = True
     d_mid = np.zeros(nz)
     d_end = np.zeros(nz)
     d_prev = clear[0].copy()
@@ -1042,6 +1098,8 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
             dist, ang = _excursion(chain, work, probe, p0, r0)
             distance = max(distance, dist)
             angle = max(angle, ang)
+            if which == 0:
+                d_half, a_half = dist, ang
             if nz > 0 and which == 0:
                 # the rates' cubic Hermite too, its slopes the accelerations
                 for i in range(n):
@@ -1058,6 +1116,17 @@ def braked_stop(chain, bodies, q0, qdot0, tau, stiffness, settings, zones):
                 clear[2, z] = min(clear[2, z], d_mid[z], d_end[z])
                 d_prev[z] = d_end[z]
             speed0 = speed_end
+        # a peak inside the step, where the middle is above both ends or the excursion rises
+        # at the start and falls at the end: located, not sampled
+        _hermite_into(y, y1, n, step, 1.0 - _SLOPE_PROBE, mid)
+        d_before, a_before = _excursion(chain, work, mid, p0, r0)
+        d_falls, a_falls = dist < d_before, ang < a_before
+        if (d_half > d_start and d_half > dist) or (d_rises and d_falls):
+            distance = max(distance, _peak(chain, work, y, y1, n, step, p0, r0, 0, mid))
+        if (a_half > a_start and a_half > ang) or (a_rises and a_falls):
+            angle = max(angle, _peak(chain, work, y, y1, n, step, p0, r0, 1, mid))
+        # the next step starts with this one's end slopes (the same positions and rates)
+        d_start, a_start, d_rises, a_rises = dist, ang, not d_falls, not a_falls
         if distance > max_distance or angle > max_angle:
             return StopResult(distance, angle, t, events, TOO_FAR, steps, clear)
         y = y1
