@@ -8,6 +8,8 @@ stick's joint state is new at every command, so nothing of a command is asked ag
 ``--joint-period K`` refreshes it every K commands instead (K = 4: a 100 Hz hand controller
 over 25 Hz joint states), where a command between two joint states asks what the one before
 it asked. ``--monitor`` adds the motion monitor's prediction of a governed motion.
+``--brake-tolerance``, ``--payload-mass-tolerance``, ``--base-mass-tolerance`` and
+``--payload-com-tolerance`` declare a tolerance box, whose every corner braked_stop vouches for.
 
 Prints a table and one JSON object. Usage: ``.venv/bin/python bench/core.py [--n 10000]``.
 Never run by the tests: it measures, it does not assert.
@@ -29,6 +31,11 @@ from rms_rate_governor.core.params import build_config, load_yaml_parameters, wi
 from rms_rate_governor.core.resources import data_path
 
 
+# the tolerance parameters --brake-tolerance etc. declare
+BOX = ('brake_torque_tolerance', 'payload_mass_tolerance', 'base_mass_tolerance',
+       'payload_com_tolerance')
+
+
 def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
     """Return ``n`` configurations inside the limits and away from singularities."""
     lower = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
@@ -41,10 +48,14 @@ def random_configurations(arm, rng, n, margin=0.1, min_sigma=0.05):
     return out
 
 
-def _governor(estimator, zones):
-    """Return the bundled SRMS governor in ``proportional`` mode, with its zones or without."""
+def _governor(estimator, zones, box=None):
+    """
+    Return the bundled SRMS governor in ``proportional`` mode, with its zones or without.
+
+    :param box: tolerance parameters to declare (name: value)
+    """
     values = load_yaml_parameters(data_path('config', 'srms_32k.yaml'))
-    values.update(estimator=estimator, mode='proportional')
+    values.update(estimator=estimator, mode='proportional', **(box or {}))
     if estimator == 'paper' or not zones:
         values = without_zones(values)
     return build_governor(build_config(values))
@@ -57,14 +68,15 @@ def _commands(rng, n):
     return commands
 
 
-def measure(estimator, n, seed, zones=True, clock=time.perf_counter):
+def measure(estimator, n, seed, zones=True, clock=time.perf_counter, box=None):
     """
     Return the per-command times [us] of ``n`` steps with random q and commands.
 
     :param zones: keep the bundled file's keep-out zones (the payload bay; braked_stop only)
     :param clock: the clock read around each step (wall time by default)
+    :param box: tolerance parameters to declare (:func:`_governor`)
     """
-    governor = _governor(estimator, zones)
+    governor = _governor(estimator, zones, box)
     rng = np.random.default_rng(seed)
     qs = random_configurations(governor.arm, rng, n)
     return _timed(governor.step, list(zip(qs, _commands(rng, n))), clock)
@@ -82,7 +94,7 @@ def _timed(call, inputs, clock):
 
 
 def measure_held(estimator, n, seed, hold=50, joint_period=1, zones=True,
-                 clock=time.perf_counter):
+                 clock=time.perf_counter, box=None):
     """
     Return the per-command times [us] of ``n`` steps of sticks held ``hold`` commands each.
 
@@ -90,7 +102,7 @@ def measure_held(estimator, n, seed, hold=50, joint_period=1, zones=True,
     every command, and the governor sees the new joint positions every ``joint_period``
     commands.
     """
-    governor = _governor(estimator, zones)
+    governor = _governor(estimator, zones, box)
     rng = np.random.default_rng(seed)
     blocks = -(-n // hold)
     qs = random_configurations(governor.arm, rng, blocks)
@@ -112,14 +124,14 @@ def measure_held(estimator, n, seed, hold=50, joint_period=1, zones=True,
     return times * 1e6
 
 
-def measure_monitor(n, seed, zones=True, clock=time.perf_counter):
+def measure_monitor(n, seed, zones=True, clock=time.perf_counter, box=None):
     """
     Return the times [us] of ``n`` motion-monitor predictions (``Governor.stop_margin``).
 
     Each at a random pose, with the joint rates of the governed output of a random stick there
     (the arm moving as the governor lets it).
     """
-    governor = _governor('braked_stop', zones)
+    governor = _governor('braked_stop', zones, box)
     rng = np.random.default_rng(seed)
     qs = random_configurations(governor.arm, rng, n)
     commands = _commands(rng, n)
@@ -154,10 +166,15 @@ def main(argv=None):
     parser.add_argument('--monitor', action='store_true',
                         help="also time the motion monitor's prediction (stop_margin) of a "
                              'governed motion')
+    for name in BOX:
+        parser.add_argument('--' + name.replace('_', '-').replace('torque-', ''), type=float,
+                            default=0.0, dest=name, help=f'declare {name}')
     args = parser.parse_args(argv)
+    box = {name: ([getattr(args, name)] if name == 'brake_torque_tolerance' else
+                  getattr(args, name)) for name in BOX if getattr(args, name) > 0.0}
     result = {'machine': {'platform': platform.platform(), 'python': sys.version.split()[0],
                           'cpus': os.cpu_count()}, 'n': args.n, 'hold': args.hold,
-              'joint_period': args.joint_period}
+              'joint_period': args.joint_period, 'box': box}
     clock = time.thread_time if args.thread_time else time.perf_counter
     zones = not args.no_zones
     print(f'{"estimator":<12}{"commands":<10}{"median us":>12}{"p99 us":>12}{"mean us":>12}')
@@ -169,11 +186,14 @@ def main(argv=None):
               f'{np.mean(t):>12.1f}')
 
     for name in args.estimators:
-        report(name, 'random', f'core_{name}', measure(name, args.n, args.seed, zones, clock))
+        report(name, 'random', f'core_{name}',
+               measure(name, args.n, args.seed, zones, clock, box))
         report(name, 'held', f'core_{name}_held',
-               measure_held(name, args.n, args.seed, args.hold, args.joint_period, zones, clock))
+               measure_held(name, args.n, args.seed, args.hold, args.joint_period, zones, clock,
+                            box))
     if args.monitor:
-        report('monitor', 'moving', 'monitor', measure_monitor(args.n, args.seed, zones, clock))
+        report('monitor', 'moving', 'monitor',
+               measure_monitor(args.n, args.seed, zones, clock, box))
     print(json.dumps(result))
     return 0
 

@@ -10,7 +10,7 @@ import pytest
 
 from rms_rate_governor.core import stop_kernel
 from rms_rate_governor.core.braked_stop import BrakedStop, FloatingChain, limits_of
-from rms_rate_governor.core.governor import build_governor, OK, urdf_text
+from rms_rate_governor.core.governor import build_governor, ERROR, OK, urdf_text
 from rms_rate_governor.core.kernels import damped_pinv
 from rms_rate_governor.core.mass import MassProperties
 from rms_rate_governor.core.model import ArmModel
@@ -330,6 +330,67 @@ def test_the_motion_monitor_takes_the_corner_that_bound_the_command():
     assert weakest < worst - 0.03
     assert margin.travel_use == pytest.approx(worst, abs=1e-3)
     assert margin.level == OK and worst <= 1.0
+
+
+# directions whose speed each limit binds, with stop_time 20 s: config 1 x and config 2 yaw
+# (stop_time), config 2 z and config 1 -z (travel), random 40 and 47 of bench/box_corners.py
+# --seed 3 (the zones floor and starboard_sill)
+_SLOWER_CASES = (
+    (CONFIG_1, np.eye(6)[0]), (CONFIG_2, np.eye(6)[5]), (CONFIG_2, np.eye(6)[2]),
+    (CONFIG_1, -np.eye(6)[2]),
+    ([-1.860522927323593, 0.4460524128611276, -1.4263023113127795, -1.8666649101871153,
+      1.0908097950927877, -6.426936671026442],
+     [0.32720889618426113, 0.9221256089528893, 0.20644296929452535, 0.0, 0.0, 0.0]),
+    ([-0.422698944979524, 1.3373137756048892, -2.2960252841409736, -0.0065121865809840696,
+      -0.7552541725868829, -6.333080328488855],
+     [0.0, 0.0, 0.0, 0.9531079427000474, 0.2388007016710573, -0.18590178709064112]))
+
+
+def test_slower_is_safer_with_rigid_joints():
+    # what the governor assumes of an output below the allowed speed (docs/algorithm.md): along
+    # one direction, the stop's use of every limit (travel, angle, stop_time, the zones) grows
+    # with the speed. Each fraction's own vouched stop, from its own joint rates.
+    governor = srms_governor(estimator='braked_stop', stop_time=20.0)
+    cfg = governor.config
+    stopper = BrakedStop(FloatingChain(urdf_text(cfg), governor.arm))
+    limits = set()
+    for q, twist in _SLOWER_CASES:
+        q = np.asarray(q, dtype=float)
+        qdot = damped_pinv(governor.arm.state(q).jacobian, 1e-6) @ np.asarray(twist)
+        found = stopper.safe_scale(cfg, q, qdot)
+        limits.add(found.limit.split()[0])
+        uses = [stopper.within(cfg, q, f * found.scale * qdot)[0]
+                for f in (0.05, 0.2, 0.4, 0.6, 0.8, 0.9, 0.95, 1.0)]
+        assert all(u <= 1.0 for u in uses), uses
+        assert all(b >= a for a, b in zip(uses, uses[1:])), uses
+    assert limits == {'travel', 'stop_time', 'zone'}
+
+
+def test_with_springs_a_slower_output_is_vouched_for_itself():
+    # with joint springs slower is not always safer: along config 2 yaw at 1e5 N m/rad, 0.8 of
+    # the allowed speed has a brake slip again in the ringing and the stop outlast stop_time,
+    # where the allowed speed does not. A cap that slows the output to 0.8 gets zero, with why.
+    values = {'estimator': 'braked_stop', 'stop_time': 20.0, 'joint_stiffness': [1e5],
+              'mode': 'clip'}
+    governor = srms_governor(**values)
+    state = governor.arm.state(CONFIG_2)
+    jinv = damped_pinv(state.jacobian, 1e-6)
+    allowed = governor.allowed(state, jinv, np.eye(6)[5])
+    assert allowed.binding == 'estimator'
+    w_max = allowed.scale
+    stopper = governor._stopper
+    use, limit, _ = stopper.within(governor.config, CONFIG_2, jinv @ (0.8 * w_max * np.eye(6)[5]))
+    assert use > 1.0 and limit == 'stop_time'
+    full = governor.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
+    assert full.level != ERROR and full.twist[5] == pytest.approx(w_max, rel=1e-9)
+    capped = srms_governor(max_angular_speed=0.8 * w_max, **values)
+    out = capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
+    assert out.level == ERROR and not np.any(out.twist)
+    assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
+    # and a cap the stop keeps within is published
+    fine = srms_governor(max_angular_speed=0.5 * w_max, **values)
+    out = fine.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
+    assert out.level != ERROR and out.twist[5] == pytest.approx(0.5 * w_max, rel=1e-9)
 
 
 def test_a_direction_at_any_length_gets_the_same_speed():

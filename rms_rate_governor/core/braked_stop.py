@@ -545,6 +545,41 @@ class BrakedStop:
             self._worst = found.corner
         return replace(found, scale=found.scale / length)
 
+    def time_scale(self, config, pset: ParameterSet, q: np.ndarray, qdot: np.ndarray) -> float:
+        """Return a stop's expected length for its step limits: the frozen stop's, with delay."""
+        _, _, t_frozen = stop_kernel.frozen_stop(self.chain.chain, pset.bodies, q, qdot,
+                                                 pset.torques)
+        return (t_frozen if math.isfinite(t_frozen) and t_frozen > 0.0 else 1.0) + \
+            config.brake_delay
+
+    def within(self, config, q: np.ndarray, qdot: np.ndarray) -> Tuple[float, str, str]:
+        """
+        Return the largest use of the limits over the box's corners of the stop from ``qdot``.
+
+        Every corner's vouched stop (error bound included), from the joint rates ``qdot``
+        themselves rather than from a scale of a direction.
+
+        :returns: ``(use, limit, corner)``: the largest use (inf when a corner has no stop or
+            approaches a zone from within the margin), the limit it uses most
+            (:func:`binding_limit`) and that corner's label
+        """
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        limits = limits_of(config)
+        zones = self.zones(config)
+        stiffness = np.asarray(config.stiffness, dtype=float)
+        sets = self.parameter_sets(config, qdot, q)
+        dt = self.time_scale(config, sets[0], q, qdot)
+        worst = (-math.inf, 'travel', sets[0].label)
+        for pset in sets:
+            stop = self.vouch(pset, q, qdot, stiffness, config.brake_delay, dt, limits,
+                              zones=zones)
+            use = _ratio(stop, limits) if stop.stopped else math.inf
+            if use > worst[0]:
+                worst = (use, binding_limit(stop, limits) if stop.stopped else 'no stop',
+                         pset.label)
+        return worst
+
     def worst_corner(self, config, qdot: np.ndarray, q: np.ndarray) -> ParameterSet:
         """
         Return the corner that bound the last speed allowed under ``config``.

@@ -17,7 +17,6 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import kernels
-from . import stop_kernel
 from .braked_stop import BrakedStop, FloatingChain, limits_of, stop_uses
 from .model import ArmModel, ArmState
 from .paper import Estimate, estimate_of, paper_record
@@ -269,6 +268,26 @@ class Governor:
                        v_max=scale * v_norm if v_norm > 0.0 else math.nan,
                        w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''
 
+    def _slower_unsafe(self, q: np.ndarray, jinv: np.ndarray, out: np.ndarray) -> str:
+        """
+        Say why an output below the vouched speed is not safe ('' when it is, or is assumed).
+
+        With rigid joints a slower stop along the same direction travels, turns, approaches
+        and lasts less (docs/algorithm.md, "Slower is safer"; checked by test_braked_stop.py),
+        so nothing is integrated. With ``joint_stiffness`` it does not always: a brake that
+        holds at one speed can slip again in the ringing at a lower one, and the stop lasts
+        longer. There the output's own stop is vouched for at every corner of the box.
+        """
+        cfg = self.config
+        if cfg.estimator != 'braked_stop' or not np.any(cfg.stiffness > 0.0):
+            return ''
+        use, limit, corner = self._stopper.within(cfg, q, jinv @ out)
+        if use <= 1.0:
+            return ''
+        return (f'braked_stop: with joint_stiffness a slower stop is not always shorter, and '
+                f'the stop at the published speed would use {use:.4g} of its limits ({limit}; '
+                f'{corner})')
+
     def stop_margin(self, q: np.ndarray, qdot: np.ndarray) -> 'StopMargin':
         """
         Predict the braked stop of the arm's present motion and its use of each limit.
@@ -297,10 +316,7 @@ class Governor:
             return StopMargin(0.0, 0.0, 0.0, 0.0, math.inf,
                               0.0, 0.0, reason='at rest')
         pset = stopper.worst_corner(cfg, qdot, q)
-        _, _, t_frozen = stop_kernel.frozen_stop(stopper.chain.chain, pset.bodies, q, qdot,
-                                                 pset.torques)
-        dt = (t_frozen if math.isfinite(t_frozen) and t_frozen > 0.0 else 1.0) + \
-            cfg.brake_delay
+        dt = stopper.time_scale(cfg, pset, q, qdot)
         stop = stopper.vouch(pset, q, qdot, np.asarray(cfg.stiffness, dtype=float),
                              cfg.brake_delay, dt, limits, zones=zones)
         travel, angle, time, uses = stop_uses(stop, limits)
@@ -370,6 +386,11 @@ class Governor:
                 return zero(ERROR, second.reason)
         out, max_safe, scale, limited = kernels.finish(candidate, request, second.scale,
                                                        _UNLIMITED)
+        if not (second.binding == 'estimator' and second.scale <= 1.0):
+            # the output is slower than the speed the estimator vouched for
+            why = self._slower_unsafe(q, jinv, out)
+            if why:
+                return zero(ERROR, why)
         if self.config.mode == 'clip':
             note = 'clipped' if first.scale < 1 else ''
         else:
