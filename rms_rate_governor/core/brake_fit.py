@@ -119,10 +119,20 @@ class JointFit:
         (slipped after the onset in some stop, never long enough to fit: no number, no
         bound), ``lower_bound`` (held from the onset on in every stop) or ``no_data``
     :param torque: the least-squares slip torque [N m] (None unless fitted)
-    :param low: the interval's lower end [N m]
+    :param low: the interval's lower end [N m]: noise and the model error common to a stop
+        (see :func:`_model_error`), at ``level``
     :param high: the interval's upper end [N m]
-    :param std_error: the Newey-West standard error [N m]
+    :param std_error: the Newey-West standard error [N m] (the noise's)
     :param level: the two-sided level of this joint's own interval (Bonferroni's share)
+    :param noise_low: the interval of the noise alone (Newey-West error, Student t with the
+        samples' degrees of freedom), as before the model error was counted [N m]
+    :param noise_high: [N m]
+    :param dof: Satterthwaite's effective degrees of freedom of the Newey-West variance
+    :param stop_torques: ``label: (torque, standard error)`` of the joint fitted in each stop
+        alone [N m]
+    :param model_error: standard deviation of the model error common to one stop, relative to
+        the torque (pooled over the joints that slip in several stops; 0 if none does)
+    :param model_dof: its degrees of freedom (0: not estimated)
     :param lower_bound: the largest holding torque found while held, one-sided bound [N m]
     :param samples: samples fitted
     :param stretches: slipping stretches fitted
@@ -137,6 +147,12 @@ class JointFit:
     high: Optional[float] = None
     std_error: Optional[float] = None
     level: Optional[float] = None
+    noise_low: Optional[float] = None
+    noise_high: Optional[float] = None
+    dof: Optional[float] = None
+    stop_torques: dict = field(default_factory=dict)
+    model_error: float = 0.0
+    model_dof: int = 0
     lower_bound: float = 0.0
     samples: int = 0
     stretches: int = 0
@@ -350,7 +366,7 @@ class BrakeFit:
                         keep[b:] = False
                         keep &= clean
                         if np.count_nonzero(keep) >= settings.min_run:
-                            pieces[i].append((t[keep], p[keep, i], sign))
+                            pieces[i].append((t[keep], p[keep, i], sign, label))
                             found = True
                 if found:
                     fits[i].slipped_in.append(label)
@@ -379,10 +395,16 @@ class BrakeFit:
             fits[i].lower_bound = holding_bound(held_lines[i], settings)
             if pieces[i]:
                 _slope_fit(fits[i], pieces[i], level, lag_extra)
+                for label in fits[i].slipped_in:
+                    alone = JointFit('no_data')
+                    _slope_fit(alone, [piece for piece in pieces[i] if piece[3] == label],
+                               level, lag_extra)
+                    fits[i].stop_torques[label] = (alone.torque, alone.std_error)
             elif fits[i].brief_in:
                 fits[i].status = 'slipped_briefly'
             elif fits[i].held_in:
                 fits[i].status = 'lower_bound'
+        _model_error(fits, level)
         return fits
 
 
@@ -442,10 +464,17 @@ def _newey_west_lag(n: int, extra: int) -> int:
 
 
 def _slope_fit(fit: JointFit, pieces, level: float, lag_extra: int) -> None:
-    """Fit one slope with an intercept per stretch, its interval at two-sided ``level``."""
+    """
+    Fit one slope with an intercept per stretch, its noise interval at two-sided ``level``.
+
+    ``low`` and ``high`` are the noise interval until :func:`_model_error` widens them.
+    ``noise_low`` and ``noise_high`` are the interval as it was before the model error and the
+    effective degrees of freedom were counted (Student t with the samples' degrees of freedom),
+    kept for comparison.
+    """
     sxx = sxy = 0.0
     centred = []
-    for t, p, sign in pieces:
+    for t, p, sign, _ in pieces:
         x = -sign * (t - t[0])
         xc, yc = x - x.mean(), p - p.mean()
         centred.append((xc, yc))
@@ -455,18 +484,74 @@ def _slope_fit(fit: JointFit, pieces, level: float, lag_extra: int) -> None:
     n_obs = sum(xc.size for xc, _ in centred)
     lag = _newey_west_lag(n_obs, lag_extra)
     meat = 0.0
+    # Satterthwaite: the Newey-West variance is a quadratic form e' A e of the errors, with
+    # A = D W D (D the regressor, W the Bartlett weights); with white errors its degrees of
+    # freedom are tr(A)^2 / tr(A^2)
+    trace = trace_sq = 0.0
     for xc, yc in centred:
         u = xc * (yc - slope * xc)
         meat += float(u @ u)
+        x2 = xc * xc
+        trace += float(x2.sum())
+        trace_sq += float(x2 @ x2)
         for ell in range(1, min(lag, u.size - 1) + 1):
-            meat += 2.0 * (1.0 - ell / (lag + 1.0)) * float(u[ell:] @ u[:-ell])
+            weight = 1.0 - ell / (lag + 1.0)
+            meat += 2.0 * weight * float(u[ell:] @ u[:-ell])
+            trace_sq += 2.0 * weight ** 2 * float(x2[ell:] @ x2[:-ell])
     dof = n_obs - len(pieces) - 1
     se = math.sqrt(max(meat, 0.0) * n_obs / max(dof, 1)) / sxx
     half = t_quantile(0.5 + level / 2.0, dof) * se
     fit.status = 'fitted'
     fit.torque, fit.std_error, fit.level = slope, se, level
+    fit.noise_low, fit.noise_high = slope - half, slope + half
+    fit.dof = min(float(dof), trace * trace / trace_sq)
+    half = t_quantile(0.5 + level / 2.0, max(fit.dof, 1.0)) * se
     fit.low, fit.high = slope - half, slope + half
     fit.samples, fit.stretches = n_obs, len(pieces)
+
+
+def _model_error(fits: Sequence[JointFit], level: float) -> None:
+    """
+    Widen the fitted joints' intervals by the model's error common to a stop.
+
+    The model's own error (the integration, the brakes' stick and slip, what the rigid model
+    leaves out) is common to the samples of a stop, so the noise interval does not hold it. A
+    joint that slips in ``k >= 2`` stops shows it as the spread of its torques fitted stop by
+    stop beyond their noise (their standard errors). The relative spread is pooled over those
+    joints by DerSimonian and Laird's moment estimator, ``tau^2 = max(0, (Q - d) / c)`` with
+    ``Q`` the weighted squared deviations of each joint's per-stop torques (relative to their
+    weighted mean, weights ``1 / se^2``), ``d`` the sum of ``k - 1`` and ``c`` its
+    normalization; it takes a relative error of one size for every joint, which is what lets a
+    joint that slips in one stop only be given one. A joint's model error is then ``tau T``
+    times ``sqrt(sum w^2) / sum w`` over its stops (``1`` for one stop, ``1 / sqrt(k)`` for
+    ``k`` alike), added in quadrature to its noise's standard error, and the interval at
+    ``level`` uses Student's t with Welch and Satterthwaite's degrees of freedom of the sum.
+    """
+    q = d = c = 0.0
+    for fit in fits:
+        if fit.status != 'fitted' or len(fit.stop_torques) < 2:
+            continue
+        values = np.array([t for t, _ in fit.stop_torques.values()])
+        weights = np.array([1.0 / se ** 2 for _, se in fit.stop_torques.values()])
+        mean = float(weights @ values / weights.sum())
+        rel, w_rel = values / mean, weights * mean ** 2
+        centre = float(w_rel @ rel / w_rel.sum())
+        q += float(w_rel @ (rel - centre) ** 2)
+        d += values.size - 1
+        c += float(w_rel.sum() - (w_rel @ w_rel) / w_rel.sum())
+    tau = math.sqrt(max(0.0, (q - d) / c)) if d > 0 else 0.0
+    for fit in fits:
+        if fit.status != 'fitted':
+            continue
+        fit.model_error, fit.model_dof = tau, int(d)
+        if tau == 0.0:
+            continue
+        weights = np.array([1.0 / se ** 2 for _, se in fit.stop_torques.values()])
+        model = tau * abs(fit.torque) * math.sqrt(float(weights @ weights)) / weights.sum()
+        total = fit.std_error ** 2 + model ** 2
+        dof = total ** 2 / (fit.std_error ** 4 / fit.dof + model ** 4 / d)
+        half = t_quantile(0.5 + level / 2.0, max(dof, 1.0)) * math.sqrt(total)
+        fit.low, fit.high = fit.torque - half, fit.torque + half
 
 
 def holding_line(time: np.ndarray, momentum: np.ndarray, lag: int
