@@ -39,14 +39,13 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 import pinocchio as pin
-import yaml
-
 from rms_rate_governor.bags.generate import JOINT_STATE, JOINT_TOPIC, T0_NS
 from rms_rate_governor.bags.rosbag import BagWriter, qos, TYPESTORE
 from rms_rate_governor.core.governor import urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
 from rms_rate_governor.core.resources import data_path
 from rms_rate_governor.tools.brake_tests import STOPS
+import yaml
 
 # the true brakes: the config's torques times these (joint_names order), other than the
 # bundled bags' (0.91, 1.12, 0.87, 1.06, 0.94, 1.13)
