@@ -7,8 +7,10 @@ It reads the sensor_msgs/JointState of each rosbag2 bag (a directory of bags is 
 the bags in it), finds the braked stops in them and fits every joint's slip torque with a
 confidence interval with :mod:`rms_rate_governor.core.brake_fit`, on the mass properties of
 ``--config`` (the governor's parameter file). The intervals are simultaneous (Bonferroni over
-the fitted joints), as the governor's guarantee covers the whole box of torques. It writes
-``brake_torques`` and a per-joint ``brake_torque_tolerance`` that covers each interval, and is
+the fitted joints), as the governor's guarantee covers the whole box of torques, and hold the
+noise and the model's error common to a stop (the spread of the torques fitted stop by stop).
+It writes ``brake_torques`` and a per-joint ``brake_torque_tolerance`` that covers each
+interval widened by how far the config's declared mass-property tolerances move the fit, and is
 never smaller than the config's own tolerance for that joint. A joint held by its brake in
 every stop gets no estimate: it keeps the config's torque and tolerance, and the tool says so
 with the lower bound the stops give. A fit too uncertain to use (an interval that reaches
@@ -23,7 +25,7 @@ import json
 import math
 import os
 import sys
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -140,6 +142,52 @@ def tolerance(torque: float, low: float, high: float) -> float:
     return math.ceil(half * 1e4 - 1e-9) / 1e4
 
 
+def written_values(fit, spread: float, declared: float) -> Tuple[float, float]:
+    """
+    Return the torque and the tolerance written for a fitted joint.
+
+    The tolerance covers the interval (noise and model error) widened by ``spread`` (the mass
+    properties' box, :func:`mass_property_spread`) on either side, about the written (rounded)
+    torque, and is never below ``declared``, the config's own: the fit adds knowledge, it does
+    not remove the uncertainty the config owns (compliance, temperature, wear to come).
+    """
+    written = round(fit.torque, 2)
+    return written, max(tolerance(written, fit.low - spread, fit.high + spread), declared)
+
+
+def mass_property_spread(chain: FloatingChain, cfg, stops, settings: FitSettings, fits
+                         ) -> List[float]:
+    """
+    Return per joint how far the fitted torque moves over the config's mass-property box [N m].
+
+    The box is the declared ``payload_mass_tolerance``, ``base_mass_tolerance`` (each a factor
+    ``1 +- tol`` on the body's mass and inertia) and ``payload_com_tolerance`` (each CoM
+    coordinate ``+- tol``); the fit is refitted at every corner of it (2 to 32 fits) and the
+    largest ``|T_corner - T|`` is returned. The momentum, so the fitted slope, is linear in the
+    base's and the payload's factors, so over those the corners bound the box; the CoM enters
+    the inertia quadratically, and its corners are taken as the governor takes them. 0 for
+    every joint when the config declares no tolerance.
+    """
+    axes = []
+    for tol in (cfg.base_mass_tolerance, cfg.payload_mass_tolerance):
+        axes.append((1.0 - tol, 1.0 + tol) if tol > 0.0 else (1.0,))
+    com = cfg.payload_com_tolerance
+    shifts = [np.array(s) for s in np.array(np.meshgrid(*[(-com, com)] * 3)).T.reshape(-1, 3)] \
+        if com > 0.0 else [np.zeros(3)]
+    spread = [0.0] * len(fits)
+    if len(axes[0]) == len(axes[1]) == len(shifts) == 1:
+        return spread
+    for base_f in axes[0]:
+        for payload_f in axes[1]:
+            for shift in shifts:
+                bodies = chain.bodies(cfg.base, cfg.payload, base_f, payload_f, shift)
+                for i, (fit, corner) in enumerate(zip(fits, BrakeFit(chain, bodies).fit(
+                        stops, settings))):
+                    if fit.status == 'fitted' and corner.status == 'fitted':
+                        spread[i] = max(spread[i], abs(corner.torque - fit.torque))
+    return spread
+
+
 def params_yaml(torques: Sequence[float], tolerances: Sequence[float], comments: Sequence[str]
                 ) -> str:
     """Return the params file text (ROS 2 format, doubles written with a decimal point)."""
@@ -183,6 +231,7 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
         stops.extend(found)
     fitter = BrakeFit(chain, bodies)
     fits = fitter.fit(stops, settings)
+    spread = mass_property_spread(chain, cfg, stops, settings, fits)
     joints, torques, tolerances, warnings, errors = [], [], [], [], []
     for i, (name, fit) in enumerate(zip(names, fits)):
         nominal = float(cfg.brake_torques[i])
@@ -195,6 +244,14 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
         if fit.status == 'fitted':
             entry.update(torque=fit.torque, low=fit.low, high=fit.high,
                          std_error=fit.std_error, level=fit.level,
+                         effective_dof=fit.dof, model_error=fit.model_error,
+                         model_error_dof=fit.model_dof,
+                         stop_torques={k: v[0] for k, v in fit.stop_torques.items()},
+                         mass_property_spread=spread[i],
+                         noise_low=fit.noise_low, noise_high=fit.noise_high,
+                         noise_relative_half_width=tolerance(
+                             fit.torque, fit.noise_low, fit.noise_high)
+                         if fit.torque > 0.0 else None,
                          samples=fit.samples, stretches=fit.stretches)
             if fit.held_in and fit.lower_bound > fit.high:
                 warnings.append(f'{name}: held at {fit.lower_bound:.1f} N m in '
@@ -208,11 +265,9 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
                               'too uncertain to write')
                 entry['status'] = 'too_uncertain'
             else:
-                tol = tolerance(fit.torque, fit.low, fit.high)
-                entry['relative_half_width'] = tol
-                # never tighter than the config declares: the fit adds knowledge, it does not
-                # remove the uncertainty the config owns (compliance, temperature, wear to come)
-                tol = max(tolerance(written, fit.low, fit.high), float(cfg.brake_tolerance[i]))
+                entry['relative_half_width'] = tolerance(fit.torque, fit.low - spread[i],
+                                                         fit.high + spread[i])
+                written, tol = written_values(fit, spread[i], float(cfg.brake_tolerance[i]))
                 if tol > TOLERANCE_SPEC.upper:
                     errors.append(f'{name}: the interval [{fit.low:.1f}, {fit.high:.1f}] N m '
                                   f'needs a tolerance of {tol:g}, above the largest '
@@ -264,8 +319,11 @@ def run_fit(bags: Sequence[str], config_path: Optional[str], settings: FitSettin
             'rate_rms_residual_rad_s': float(np.sqrt(np.mean(residual ** 2))),
             '_time': stop.time[start:], '_measured': stop.rate[start:], '_fitted': rates})
     return {'config': config_path, 'confidence': settings.confidence,
-            'interval': 'least squares, Newey-West standard error, Student t; simultaneous '
-                        '(Bonferroni over the fitted joints)',
+            'interval': 'least squares; Newey-West standard error of the noise and the model '
+                        "error common to a stop (the per-stop torques' spread, pooled); "
+                        'Student t at Welch-Satterthwaite degrees of freedom; simultaneous '
+                        '(Bonferroni over the fitted joints); the tolerance adds the mass '
+                        "properties' box",
             'stops': stop_reports, 'joints': joints, 'warnings': warnings, 'errors': errors,
             'brake_torques': torques, 'brake_torque_tolerance': tolerances}
 
@@ -367,7 +425,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                 f'{", ".join(sorted({s["record"] for s in stops}))}',
                 f'with the mass properties of {os.path.basename(report["config"])}; '
                 f'tolerances cover the {100 * settings.confidence:g} % simultaneous intervals '
-                "(Bonferroni), and at least the config's"]
+                '(Bonferroni) of noise and model error, plus the spread over the declared '
+                "mass-property box, and at least the config's"]
     comments += [f'note: {w}' for w in report['warnings']]
     try:
         with open(args.out, 'w', encoding='utf-8') as stream:
