@@ -442,3 +442,76 @@ def test_the_fitted_brakes_keep_the_true_arm_within_its_limits(bundled, axis):
                                 'config': 1, 'options': {}, 'true_max': False})
     assert runs['config']['ratio'] > 1.05 and not runs['config']['within']
     assert runs['fitted']['within'] and 0.97 < runs['fitted']['ratio'] <= 1.0
+
+
+# the tolerances rms_brake_fit wrote on the bundled bags before the model error was counted
+# (noise only; docs/brake_fit.md)
+NOISE_ONLY_BUNDLED = np.array([0.0130, 0.0034, 0.0011, 0.0112, 0.0042, 0.0062])
+
+
+def _written_holds(report, true):
+    written = np.array(report['brake_torques'])
+    tol = np.array(report['brake_torque_tolerance'])
+    return np.abs(true / written - 1.0) <= tol + 1e-12, tol
+
+
+def test_the_written_tolerance_holds_the_truth_on_the_bundled_bags(bundled):
+    inside, tol = _written_holds(bundled, TRUE)
+    assert inside.all(), (bundled['brake_torques'], tol, TRUE)
+    # it holds the model error: the per-stop torques of the joints that slip in several stops
+    # spread beyond their noise, and every joint's interval is wider than its noise's
+    assert all(j['model_error'] > 0.0 and j['model_error_dof'] == 4 for j in bundled['joints'])
+    assert np.all(tol >= NOISE_ONLY_BUNDLED)
+    # and no wider than it must be: below 1.5 % (the config's torques are 9 to 13 % off, and
+    # the loop test below needs the fitted speeds within 3 % of the limit), and at most 6
+    # times the noise-only tolerance (elbow_pitch's, whose per-stop torques spread 0.2 %, six
+    # times its noise's standard error)
+    assert np.all(tol < 0.015), tol
+    assert np.all(tol / NOISE_ONLY_BUNDLED < 6.0), tol / NOISE_ONLY_BUNDLED
+
+
+@pytest.fixture(scope='module')
+def independent(tmp_path_factory):
+    import independent_brakes
+    out = tmp_path_factory.mktemp('independent')
+    independent_brakes.make_bags(str(out), seed=7)
+    with open(out / 'truth.yaml', encoding='utf-8') as stream:
+        truth = np.array(yaml.safe_load(stream)['brake_torques'])
+    return truth, cli.run_fit([str(out)], None, SETTINGS)
+
+
+def test_the_independent_model_agrees_with_the_estimators_chain():
+    # the same physics written twice: pinocchio's 12 coordinates, base eliminated at zero
+    # momentum, against the estimator's reduced chain (mass matrix and accelerations)
+    import independent_brakes
+    arm = independent_brakes.IndependentArm()
+    chain, bodies = _chain()
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q, qdot = rng.uniform(-2.0, 2.0, 6), rng.normal(0.0, 0.02, 6)
+        v = np.zeros(12)
+        v[arm.iv], v[arm.base_v] = qdot, arm.zero_momentum_twist(q, qdot)
+        mass, nle = arm._full(q, v)
+        j, b = arm.iv, arm.base_v
+        reduced = mass[np.ix_(j, j)] - mass[np.ix_(j, b)] @ np.linalg.solve(
+            mass[np.ix_(b, b)], mass[np.ix_(b, j)])
+        h, c = chain.dynamics(bodies, q, qdot)
+        np.testing.assert_allclose(reduced, h, rtol=0, atol=1e-9 * np.abs(h).max())
+        tau = np.zeros(12)
+        tau[j] = rng.normal(0.0, 300.0, 6)
+        np.testing.assert_allclose(np.linalg.solve(mass, tau - nle)[j],
+                                   np.linalg.solve(h, tau[j] - c), rtol=1e-8, atol=1e-12)
+
+
+def test_the_written_tolerance_holds_the_truth_on_independent_bags(independent):
+    truth, report = independent
+    assert [j['status'] for j in report['joints']] == ['fitted'] * 6
+    inside, tol = _written_holds(report, truth)
+    assert inside.all(), (report['brake_torques'], tol, truth)
+    noise = np.array([j['noise_relative_half_width'] for j in report['joints']])
+    # no wider than it must be: the independent model's stops agree with each other (their
+    # spread is a few 1e-5), so the tolerance is the noise's, widened by Satterthwaite's
+    # degrees of freedom (t at 16 or more instead of about 100: at most 1.3 times) and by
+    # the rounding up to 1e-4
+    assert np.all(tol <= 1.5 * noise + 2e-4), (tol, noise)
+    assert all(j['model_error'] < 2e-4 for j in report['joints'])
