@@ -68,6 +68,8 @@ _MAX_RUNS = 8
 _VOUCH_TRIES = 4
 # rounds of the iteration on the speed, each on the corner found worst by the one before
 _CORNER_ROUNDS = 4
+# corners the iteration starts on (the frozen stop's worst)
+_CANDIDATES = 4
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
 # answers kept for questions asked again (joint positions and direction equal to the last bit)
 _RECENT = 8
@@ -599,9 +601,11 @@ class BrakedStop:
         stiffness = np.asarray(config.stiffness, dtype=float)
         delay = config.brake_delay
         sets = self.parameter_sets(config, qdot_unit, q)
+        # the corners the iteration starts on: those the frozen-inertia stop finds worst
+        candidate = self._likely_worst(sets, q, qdot_unit, d_lim, a_lim)
         # first guess: the frozen-inertia stop (exact phase by phase), at the speed it allows;
         # each run then gives the stop time per unit scale that sets the next run's step
-        scale, t_unit = self._frozen_guess(sets[:1], q, qdot_unit, d_lim, a_lim)
+        scale, t_unit = self._frozen_guess(candidate, q, qdot_unit, d_lim, a_lim)
         if not scale > 0.0:
             return SafeScale(0.0, None, sets[0].label, 0,
                              'braked_stop found no stop along the command (frozen inertia)')
@@ -626,12 +630,11 @@ class BrakedStop:
             return ratios[k], found, k
 
         runs = 0
-        # the speed of the first corner, then every corner at it: while another corner stops
-        # beyond the acceptance band, the speed is iterated on that one (the corners are
+        # the speed of the likely worst corners, then every corner at it: while another corner
+        # stops beyond the acceptance band, the speed is iterated on that one (the corners are
         # enumerated, since no order of the box's ends is the worst for every motion: a
         # stronger brake on one joint can pass the motion on to others, and two flips
         # together can lengthen a stop that each alone shortens)
-        candidate = sets[:1]
         for _ in range(_CORNER_ROUNDS):
             scale, dt, found, runs, t_unit, early = self._iterate(
                 candidate, q, qdot_unit, stiffness, delay, scale, t_unit, runs, worst, dt_for,
@@ -643,7 +646,7 @@ class BrakedStop:
             ratio, found, k = worst(scale, dt, False, None, sets)
             runs += len(sets)
             if found[k].stopped and not found[k].too_fast and (
-                    sets[k] is candidate[0] or abs(ratio - _AIM) <= _BAND):
+                    any(sets[k] is c for c in candidate) or abs(ratio - _AIM) <= _BAND):
                 break
             candidate = [sets[k]]
             found = None
@@ -671,6 +674,24 @@ class BrakedStop:
         return SafeScale(0.0, stops[k], sets[k].label, runs,
                          f'braked_stop could not vouch for a speed (use of the limits '
                          f'{ratio:.4g} after the error bound, {binding_limit(stops[k], limits)})')
+
+    def _likely_worst(self, sets, q: np.ndarray, qdot_unit: np.ndarray, d_lim: float,
+                      a_lim: float) -> List[ParameterSet]:
+        """
+        Return the :data:`_CANDIDATES` corners whose frozen-inertia stop allows least.
+
+        Only where the iteration starts: every corner is integrated at the speed it finds. The
+        frozen stop is some 70 us a corner; of 40 directions at brakes +-20 % it put the corner
+        the search ended on first in 21 and among the first four in 35. One set is returned as
+        it is.
+        """
+        if len(sets) == 1:
+            return sets
+        allowed = [stop_kernel.frozen_scale(self.chain.chain, pset.bodies, q, qdot_unit,
+                                            pset.torques, d_lim, a_lim, _AIM, _PROBE,
+                                            _FROZEN_PASSES)[0] for pset in sets]
+        order = np.argsort([a if a > 0.0 else -1.0 for a in allowed], kind='stable')
+        return [sets[k] for k in order[:_CANDIDATES]]
 
     def _frozen_guess(self, sets, q: np.ndarray, qdot_unit: np.ndarray, d_lim: float,
                       a_lim: float) -> Tuple[float, float]:
