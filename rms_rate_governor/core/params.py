@@ -126,8 +126,9 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
               '(joint_names order); 0: rigid. braked_stop only.', lower=0.0, upper=1e12),
     ParamSpec('brake_torque_tolerance', 'double_array', [0.0], '', 'Relative tolerance of the '
               'brake slip torques, one value for every joint or one per joint: the speed is '
-              'safe for every torque in [1 - tol, 1 + tol] times brake_torques. braked_stop '
-              'only.', lower=0.0, upper=0.9),
+              'vouched for with each torque at either end of [1 - tol, 1 + tol] times '
+              'brake_torques, every corner of the box with the other declared tolerances '
+              '(docs/algorithm.md). braked_stop only.', lower=0.0, upper=0.9),
     ParamSpec('payload_mass_tolerance', 'double', 0.0, '', 'Relative tolerance of '
               'payload_mass (the inertia scales with it). braked_stop only.', lower=0.0,
               upper=0.9),
