@@ -2,7 +2,9 @@
 
 import os
 import random
+import sys
 
+import numpy as np
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -11,6 +13,48 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # runs and other ROS processes here do not cross-talk.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
+
+
+def _python_kernels():
+    """
+    Run every kernel of ``kernels.py`` as Python; ``stop_kernel.py`` stays compiled.
+
+    The mutation run (``bench/mutation.py``) sets ``RMS_PYTHON_KERNELS=1``: each mutant of
+    kernels.py would otherwise be compiled again (a minute or more), and ``NUMBA_DISABLE_JIT``
+    would leave ``braked_stop``'s integration in Python too (seconds per command). Each
+    dispatcher is replaced by its Python function, in kernels.py and wherever it was imported
+    by name; a record argument is passed as a ``np.recarray``, whose fields Python reads as
+    attributes as numba does. Python differs from the compiled code at the edges only (a
+    square root of a negative raises instead of giving nan; the governor turns either into a
+    zero). stop_kernel.py's compiled functions keep the ``svd_jacobi`` they were compiled with,
+    which the mutation run does not mutate.
+    """
+    from rms_rate_governor.core import governor, kernels, stop_kernel  # noqa: F401
+
+    def as_python(function):
+        def call(*args, **kwargs):
+            return function(*(a.view(np.recarray) if isinstance(a, np.ndarray) and a.dtype.names
+                              else a for a in args), **kwargs)
+        call.__name__ = call.__qualname__ = function.__name__
+        call.py_func = function
+        return call
+
+    swapped = {}
+    for key, value in list(vars(kernels).items()):
+        if hasattr(value, 'py_func') and hasattr(value, 'overloads'):
+            swapped[id(value)] = (value, as_python(value.py_func))
+            setattr(kernels, key, swapped[id(value)][1])
+    for module in list(sys.modules.values()):
+        name = getattr(module, '__name__', '')
+        # stop_kernel's compiled functions call svd_jacobi as they were compiled
+        if name.startswith('rms_rate_governor.') and name != stop_kernel.__name__:
+            for key, value in list(vars(module).items()):
+                if id(value) in swapped and swapped[id(value)][0] is value:
+                    setattr(module, key, swapped[id(value)][1])
+
+
+if os.environ.get('RMS_PYTHON_KERNELS') == '1':
+    _python_kernels()
 
 
 @pytest.fixture(scope='session')
