@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 SOURCES := $(wildcard rms_rate_governor/*.py rms_rate_governor/*/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/* test/bags/*/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test bench soak lint clean
+.PHONY: venv demo test bench soak lint clean mutation
 
 venv: $(STAMP)
 
@@ -42,10 +42,22 @@ bench: $(STAMP)
 soak: $(STAMP)
 	$(PY) bench/soak.py --minutes 20 --out bench/soak
 
+# The mutation run of the law (docs/testing.md): cosmic-ray, pinned, in a venv of its own (its
+# dependencies are no business of the package's); an hour or more; writes bench/mutation.json.
+MUTVENV := .venv-mutation
+$(MUTVENV)/.installed: bench/mutation-requirements.txt
+	$(PYTHON) -m venv $(MUTVENV)
+	$(MUTVENV)/bin/pip install --quiet --disable-pip-version-check -r bench/mutation-requirements.txt
+	touch $@
+
+mutation: $(STAMP) $(MUTVENV)/.installed
+	rm -f $(MUTVENV)/session.sqlite
+	$(MUTVENV)/bin/python bench/mutation.py --python $(PY) --session $(MUTVENV)/session.sqlite
+
 lint: $(STAMP)
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/ament_flake8 rms_rate_governor test launch bench setup.py
 	$(VENV)/bin/ament_pep257 rms_rate_governor test launch bench
 
 clean:
-	rm -rf $(VENV) build install log demo_output *.egg-info
+	rm -rf $(VENV) $(MUTVENV) build install log demo_output *.egg-info

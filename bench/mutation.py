@@ -1,0 +1,241 @@
+"""
+The mutation run of the law (``make mutation``): cosmic-ray over kernels.py and governor.py.
+
+Each mutant is one change of one operator, comparison, number, ``not``, ``and``/``or``,
+``break``/``continue`` or loop, in the functions of :data:`LAW` only, made in place in the source
+tree; ``test_kernels.py``, ``test_governor.py`` and ``test_paper.py`` then run against it and kill
+it when any test fails (``pytest -x``: the first failure ends the run). The tests run with
+``RMS_PYTHON_KERNELS=1`` (test/conftest.py): kernels.py runs as Python, so no mutant is compiled,
+and stop_kernel.py stays compiled, so the ``braked_stop`` cases cost what they cost in the suite.
+Left out of each run (:data:`DESELECT`): ``test_after_warm_*`` (it counts numba's loaded kernels,
+which a Python kernel has none of), ``test_cli_*`` (they run the installed executable, not the
+mutated source tree), ``test_damped_pinv_*`` (the pseudo-inverse is not mutated) and the
+``braked_stop`` half of the 150 random commands per mode (5 s a mutant; the ``braked_stop``
+fail-safes and worked examples run).
+
+This script runs in the interpreter that has cosmic-ray (``make mutation`` makes
+``.venv-mutation`` with ``bench/mutation-requirements.txt``); the tests run in the project's
+``.venv`` (``--python``). It writes ``bench/mutation.json``: the counts, and each survivor with its
+diff and, when it is one of :data:`EQUIVALENT`, why no test can kill it.
+
+Layer: a tool of the repository, outside the package.
+"""
+
+import argparse
+import ast
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# The law: the functions mutated, per module (methods as Class.name; a top-level name is the
+# assignment of that constant).
+LAW = {
+    'rms_rate_governor/core/kernels.py': (
+        'stick_intent', 'mode_candidate', '_norm', 'paper_estimate', 'brake_vector',
+        'ramp_speed', '_inertia_about', 'paper_scale', 'delayed_speed', 'cap_scale', 'finish',
+        'parallel_ratio'),
+    'rms_rate_governor/core/governor.py': (
+        '_UNLIMITED', 'zero', 'law_of', 'paper_inputs', '_no_resistance', '_governed',
+        'Governor._settings', 'Governor.allowed', 'Governor._unusable',
+        'Governor._no_finite_speed', 'Governor._paper_scale', 'Governor._braked_stop',
+        'Governor.step', 'Governor._step', 'JointStateMonitor.__init__',
+        'JointStateMonitor._map', 'JointStateMonitor.update', 'JointStateMonitor.latest'),
+}
+
+# Operators left out, and why: on the law's floats a bitwise or shift operator raises TypeError
+# at the first command, and ``//`` or ``%`` in place of an arithmetic operator changes every
+# number it touches (each was killed by the first test in a trial); an identity comparison of
+# floats is not a comparison of values; removing ``@numba.njit`` is what this run does anyway.
+EXCLUDED_OPERATORS = (
+    r'core/ReplaceBinaryOperator_\w+_(BitAnd|BitOr|BitXor|LShift|RShift|FloorDiv|Mod)$',
+    r'core/ReplaceComparisonOperator_\w+_(Is|IsNot)$',
+    r'core/RemoveDecorator$',
+)
+
+# test_governor.py first: its worked examples kill most mutants in a second
+TESTS = ('test/test_governor.py', 'test/test_kernels.py', 'test/test_paper.py')
+DESELECT = ('not after_warm and not cli_ and not damped_pinv_equals and '
+            'not (never_exceeds and braked_stop)')
+
+# Survivors that no test can kill, keyed by (function, operator, the original source line,
+# stripped): the reason. bench/mutation.json marks each survivor found here.
+EQUIVALENT = {
+}
+
+
+def law_lines(path, names):
+    """Return ``{line: name}`` for every line of the named functions and constants of a module."""
+    with open(path) as stream:
+        tree = ast.parse(stream.read())
+    lines = {}
+    wanted = set(names)
+
+    def visit(body, prefix):
+        for node in body:
+            if isinstance(node, ast.ClassDef):
+                visit(node.body, f'{prefix}{node.name}.')
+                continue
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                name = prefix + node.name
+            elif isinstance(node, ast.Assign) and len(node.targets) == 1 and \
+                    isinstance(node.targets[0], ast.Name):
+                name = prefix + node.targets[0].id
+            else:
+                continue
+            if name in wanted:
+                wanted.discard(name)
+                for line in range(node.lineno, node.end_lineno + 1):
+                    lines[line] = name
+
+    visit(tree.body, '')
+    if wanted:
+        raise SystemExit(f'{path}: no {sorted(wanted)}')
+    return lines
+
+
+def test_command(python):
+    """Return the command that tests one mutant (cosmic-ray splits it as a shell would)."""
+    return shlex.join([python, '-m', 'pytest', '-x', '-q', '-p', 'no:cacheprovider',
+                       *(os.path.join(REPO, t) for t in TESTS), '-k', DESELECT])
+
+
+def config_text(python, timeout):
+    """Return the cosmic-ray configuration (TOML) of the run."""
+    paths = ', '.join(json.dumps(os.path.join(REPO, p)) for p in LAW)
+    return (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {timeout}\n'
+            f'excluded-modules = []\ntest-command = {json.dumps(test_command(python))}\n\n'
+            '[cosmic-ray.distributor]\nname = "local"\n')
+
+
+def source_line(path, line):
+    """Return a line of a file, stripped."""
+    with open(path) as stream:
+        return stream.read().splitlines()[line - 1].strip()
+
+
+def skip_outside_the_law(session):
+    """Mark every work item outside :data:`LAW` or of an excluded operator as skipped."""
+    from cosmic_ray.work_db import use_db, WorkDB
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    lines = {os.path.join(REPO, p): law_lines(os.path.join(REPO, p), names)
+             for p, names in LAW.items()}
+    excluded = re.compile('|'.join(EXCLUDED_OPERATORS))
+    kept = 0
+    with use_db(session, WorkDB.Mode.open) as db:
+        skip = []
+        for item in db.pending_work_items:
+            spec = item.mutations[0]
+            inside = lines[str(spec.module_path)].get(spec.start_pos[0])
+            if inside is None or excluded.match(spec.operator_name):
+                skip.append(item.job_id)
+            else:
+                kept += 1
+        db.set_multiple_results(skip, WorkResult(output='outside the law or excluded operator',
+                                                 worker_outcome=WorkerOutcome.SKIPPED))
+    return kept
+
+
+def summary(session):
+    """Return the run's counts and survivors, each survivor with its diff and reason."""
+    from cosmic_ray.work_db import use_db, WorkDB
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+    lines = {os.path.join(REPO, p): law_lines(os.path.join(REPO, p), names)
+             for p, names in LAW.items()}
+    counts = {'mutants': 0, 'killed': 0, 'survived': 0, 'incompetent': 0, 'equivalent': 0}
+    survivors = []
+    with use_db(session, WorkDB.Mode.open) as db:
+        for item, result in db.completed_work_items:
+            if result.worker_outcome == WorkerOutcome.SKIPPED:
+                continue
+            spec = item.mutations[0]
+            counts['mutants'] += 1
+            if result.test_outcome == TestOutcome.KILLED:
+                counts['killed'] += 1
+                continue
+            if result.test_outcome != TestOutcome.SURVIVED:
+                counts['incompetent'] += 1
+                continue
+            counts['survived'] += 1
+            path = str(spec.module_path)
+            function = lines[path][spec.start_pos[0]]
+            original = source_line(path, spec.start_pos[0])
+            reason = EQUIVALENT.get((function, spec.operator_name, original))
+            counts['equivalent'] += reason is not None
+            survivors.append({'module': os.path.relpath(path, REPO), 'function': function,
+                              'line': spec.start_pos[0], 'operator': spec.operator_name,
+                              'source': original, 'diff': result.diff,
+                              'equivalent': reason})
+    survivors.sort(key=lambda s: (s['module'], s['line'], s['operator']))
+    real = counts['mutants'] - counts['equivalent']
+    counts['score'] = counts['killed'] / real if real else 1.0
+    return counts, survivors
+
+
+def main(argv=None):
+    """Run the mutation run; exit 1 when a survivor is not one of :data:`EQUIVALENT`."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--python', default=os.path.join(REPO, '.venv', 'bin', 'python'),
+                        help="the project's interpreter, which runs the tests")
+    parser.add_argument('--session', default=os.path.join(tempfile.gettempdir(),
+                                                          'rms_mutation.sqlite'),
+                        help='the cosmic-ray session file (an existing one is resumed)')
+    parser.add_argument('--out', default=os.path.join(REPO, 'bench', 'mutation.json'))
+    parser.add_argument('--timeout', type=float, default=300.0,
+                        help='seconds for one mutant before it counts as killed')
+    parser.add_argument('--init-only', action='store_true',
+                        help='make the session and count the mutants, run none')
+    args = parser.parse_args(argv)
+    args.python = os.path.abspath(args.python)
+    cosmic_ray = os.path.join(os.path.dirname(sys.executable), 'cosmic-ray')
+    env = dict(os.environ, RMS_PYTHON_KERNELS='1', PYTHONPATH=REPO)
+    os.environ.update(env)
+    with tempfile.NamedTemporaryFile('w', suffix='.toml', delete=False) as stream:
+        stream.write(config_text(args.python, args.timeout))
+        config = stream.name
+    try:
+        if not os.path.exists(args.session):
+            subprocess.run([cosmic_ray, 'init', config, args.session], check=True)
+            print(f'{skip_outside_the_law(args.session)} mutants in the law', flush=True)
+        if args.init_only:
+            return 0
+        start = time.monotonic()
+        baseline = subprocess.run(shlex.split(test_command(args.python)), cwd=REPO, env=env,
+                                  capture_output=True, text=True, check=False)
+        if baseline.returncode != 0:
+            print(baseline.stdout + baseline.stderr)
+            raise SystemExit('the tests fail on the unmutated source: no mutation run')
+        baseline_s = time.monotonic() - start
+        start = time.monotonic()
+        subprocess.run([cosmic_ray, 'exec', config, args.session], cwd=REPO, env=env,
+                       check=True)
+        seconds = time.monotonic() - start
+    finally:
+        os.unlink(config)
+    counts, survivors = summary(args.session)
+    doc = dict(counts, tool='cosmic-ray', law=LAW, excluded_operators=EXCLUDED_OPERATORS,
+               tests=TESTS, deselected=DESELECT, baseline_s=round(baseline_s, 1),
+               exec_s=round(seconds, 1), survivors=survivors)
+    with open(args.out, 'w') as stream:
+        json.dump(doc, stream, indent=1)
+        stream.write('\n')
+    killed, mutants, equivalent = counts['killed'], counts['mutants'], counts['equivalent']
+    print(f'{killed} of {mutants} mutants killed, {equivalent} survivors equivalent: '
+          f"{100 * counts['score']:.1f} % of the others killed ({seconds:.0f} s; "
+          f'{baseline_s:.1f} s the unmutated run)')
+    for s in survivors:
+        tag = '' if s['equivalent'] is None else '  [equivalent]'
+        print(f"{s['module']}:{s['line']} {s['function']} {s['operator']}: {s['source']}{tag}")
+    return 0 if all(s['equivalent'] for s in survivors) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
