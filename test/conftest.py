@@ -26,8 +26,10 @@ def _python_kernels():
     by name; a record argument is passed as a ``np.recarray``, whose fields Python reads as
     attributes as numba does. Python differs from the compiled code at the edges only (a
     square root of a negative raises instead of giving nan; the governor turns either into a
-    zero). stop_kernel.py's compiled functions keep the ``svd_jacobi`` they were compiled with,
-    which the mutation run does not mutate.
+    zero). stop_kernel.py's compiled functions keep the ``svd_jacobi`` they were compiled with.
+    ``svd_jacobi``, which the mutation run does not mutate and which in Python would take a
+    third of each run, is numpy's SVD here, padded to its shapes (``test_kernels.py`` holds
+    the two equal to 1e-9 in the ordinary suite).
     """
     from rms_rate_governor.core import governor, kernels, stop_kernel  # noqa: F401
 
@@ -39,10 +41,19 @@ def _python_kernels():
         call.py_func = function
         return call
 
+    def svd_by_numpy(a):
+        m, n = a.shape
+        u, s, vt = np.linalg.svd(a, full_matrices=False)
+        k = s.size
+        u_n, s_n, v_n = np.zeros((m, n)), np.zeros(n), np.zeros((n, n))
+        u_n[:, :k], s_n[:k], v_n[:, :k] = u, s, vt.T
+        return u_n, s_n, v_n
+
     swapped = {}
     for key, value in list(vars(kernels).items()):
         if hasattr(value, 'py_func') and hasattr(value, 'overloads'):
-            swapped[id(value)] = (value, as_python(value.py_func))
+            swapped[id(value)] = (value, as_python(
+                svd_by_numpy if key == 'svd_jacobi' else value.py_func))
             setattr(kernels, key, swapped[id(value)][1])
     for module in list(sys.modules.values()):
         name = getattr(module, '__name__', '')
