@@ -200,6 +200,43 @@ def test_proportional_stick_shaping_by_hand():
                                atol=1e-15)
 
 
+def test_proportional_sticks_of_different_deflections_by_hand():
+    # Translation (1, 1, 1) at full deflection, yaw at 0.5, with a 1 rad/s angular cap so that
+    # the rotation binds what the sticks ask for at the caps, intent = (0.6096 (1, 1, 1);
+    # 0.5 (0, 0, 1)): its allowed multiple k1. Each stick gets its deflection of its part of
+    # k1 intent, so the output asks for half of its rotation: the candidate. It no longer
+    # points along intent, so its own allowed multiple k2 (> 1: the rotation no longer binds)
+    # sets max_safe.
+    gov = srms_governor(mode='proportional', max_angular_speed=1.0)
+    intent = np.array([0.6096, 0.6096, 0.6096, 0, 0, 0.5])
+    k1 = paper_by_hand(gov, CONFIG_1, intent)[0]
+    candidate = k1 * intent * [1.0, 1.0, 1.0, 0.5, 0.5, 0.5]
+    k2 = paper_by_hand(gov, CONFIG_1, candidate)[0]
+    assert k2 > 1.5
+    out = gov.step(CONFIG_1, [1.0, 1.0, 1.0, 0, 0, 0.5])
+    np.testing.assert_allclose(out.twist, candidate, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(out.max_safe, k2 * candidate, rtol=1e-9, atol=1e-15)
+    assert (out.level, out.reason) == (OK, 'within limits')
+
+
+def test_a_refusal_of_the_output_direction_is_zero_with_its_reason():
+    # when the mode's output no longer points along the stick, the governor asks again along
+    # the output; a refusal there is a zero with its reason, as the first one is
+    from rms_rate_governor.core.governor import Allowed
+
+    gov = srms_governor(mode='proportional', max_angular_speed=1.0)
+    real, calls = gov.allowed, []
+
+    def second_refused(state, jinv, direction):
+        calls.append(direction)
+        got = real(state, jinv, direction)
+        return got if len(calls) == 1 else Allowed(0.0, got.estimate, 'estimator', 'refused')
+    gov.allowed = second_refused
+    out = gov.step(CONFIG_1, [1.0, 1.0, 1.0, 0, 0, 0.5])
+    assert len(calls) == 2
+    assert (out.level, out.reason) == (ERROR, 'refused') and not out.twist.any()
+
+
 def test_full_deflection_worked_example():
     gov = srms_governor(mode='full_deflection')
     nominal = gov.config.nominal_linear_speed                # 0.153 ft/s, the old limit
