@@ -155,3 +155,85 @@ def test_after_warm_no_command_meets_a_kernel_still_on_disk(estimator):
     kinds = json.loads(out.stdout.splitlines()[-1])
     for kind in ('within limits', 'limited by', 'direction not reachable', 'no motion commanded'):
         assert any(k.startswith(kind) for k in kinds), (kind, kinds)
+
+
+def test_the_laws_small_kernels_by_hand():
+    # delayed_speed: the largest s with s v t_d + D s^2 <= L. D = 0.6 m, L = 0.6 m, v = 1 m/s,
+    # t_d = 0.2 s: 0.6 s^2 + 0.2 s - 0.6 = 0, s = (-0.2 + sqrt(0.04 + 1.44)) / 1.2
+    assert kernels.delayed_speed(0.6, 0.6, 0.2, 1.0) == pytest.approx(
+        (-0.2 + 1.48 ** 0.5) / 1.2, rel=1e-15)
+    assert kernels.delayed_speed(0.15, 0.6, 0.0, 1.0) == pytest.approx(2.0, rel=1e-15)
+    # no braked travel: the delay alone, L / (v t_d) = 0.6 / 0.2; neither: no bound
+    assert kernels.delayed_speed(0.0, 0.6, 0.2, 1.0) == pytest.approx(3.0, rel=1e-15)
+    assert kernels.delayed_speed(0.0, 0.6, 0.0, 1.0) == float('inf')
+    # ramp_speed: F = 100 N, d = 0.6 m, m1 = 3, m2 = 6 kg: t_end = sqrt(3 0.6 18 / (9 100))
+    # = 0.18973666, V = 100 t_end / 2 (1/3 + 1/6) = 25 t_end
+    v, t = kernels.ramp_speed(100.0, 0.6, 3.0, 6.0)
+    assert t == pytest.approx(0.036 ** 0.5, rel=1e-15)
+    assert v == pytest.approx(25.0 * 0.036 ** 0.5, rel=1e-15)
+    for load in (0.0, -1.0, float('nan'), float('inf')):
+        v, t = kernels.ramp_speed(load, 0.6, 3.0, 6.0)
+        assert v == 0.0 and t != t
+    # paper_scale: the square of speed over V_max, the smaller of the two parts, the margin
+    assert kernels.paper_scale(0.2, 0.0, 0.1, float('nan'), 0.6, 0.1, 0.0, 0.9) == \
+        pytest.approx(0.9 * 0.5, rel=1e-15)
+    assert kernels.paper_scale(0.0, 0.05, float('nan'), 0.01, 0.6, 0.1, 0.0, 1.0) == \
+        pytest.approx(0.2, rel=1e-15)
+    assert kernels.paper_scale(0.2, 0.05, 0.1, 0.01, 0.6, 0.1, 0.0, 1.0) == \
+        pytest.approx(0.2, rel=1e-15)
+    assert kernels.paper_scale(0.2, 0.05, 0.8, 0.01, 0.6, 0.1, 0.0, 1.0) == \
+        pytest.approx(0.2, rel=1e-15)
+    assert kernels.paper_scale(0.2, 0.05, 0.1, 1.0, 0.6, 0.1, 0.0, 1.0) == \
+        pytest.approx(0.5, rel=1e-15)
+    for v_max, w_max in ((0.0, 0.01), (0.1, 0.0), (float('nan'), 0.01)):
+        s = kernels.paper_scale(0.2, 0.05, v_max, w_max, 0.6, 0.1, 0.0, 1.0)
+        assert s != s
+    # cap_scale: each bound lowers the scale and names itself; a tie keeps the earlier one
+    e, lin, ang, rate = kernels.ESTIMATOR, kernels.LINEAR_CAP, kernels.ANGULAR_CAP, \
+        kernels.JOINT_RATE
+    assert kernels.cap_scale(2.0, 0.5, 0.1, 0.6, 0.08, 9.0) == (pytest.approx(0.8), ang)
+    assert kernels.cap_scale(2.0, 0.5, 0.1, 0.6, 0.5, 9.0) == (pytest.approx(1.2), lin)
+    assert kernels.cap_scale(1.0, 0.5, 0.1, 0.6, 0.5, 9.0) == (1.0, e)
+    assert kernels.cap_scale(1.0, 0.5, 0.1, 0.6, 0.5, 0.25) == (0.25, rate)
+    assert kernels.cap_scale(1.2, 0.5, 0.0, 0.6, 0.0, 9.0) == (1.2, e)
+    assert kernels.cap_scale(2.0, 0.0, 0.1, 0.0, 0.1, 9.0) == (1.0, ang)
+    assert kernels.cap_scale(2.0, 0.5, 0.2, 0.5, 0.2, 1.0) == (1.0, lin)
+    # parallel_ratio: |b| / |a| only when a and b point the same way
+    a = np.array([1.0, 2.0, 0.0, 0.0, 0.0, 0.1])
+    assert kernels.parallel_ratio(a, 3.0 * a) == pytest.approx(3.0, rel=1e-15)
+    assert kernels.parallel_ratio(a, -3.0 * a) == 0.0
+    assert kernels.parallel_ratio(a, np.zeros(6)) == 0.0
+    assert kernels.parallel_ratio(np.zeros(6), a) == 0.0
+    # 1e-5 rad apart: cos = 1 - 5e-11, not the same direction (to 1e-12); 1e-7 rad: it is
+    tilt = np.array([0, 0, np.linalg.norm(a), 0, 0, 0])
+    assert kernels.parallel_ratio(a, 2.0 * (a + 1e-5 * tilt)) == 0.0
+    assert kernels.parallel_ratio(a, 2.0 * (a + 1e-7 * tilt)) == pytest.approx(2.0, rel=1e-12)
+    # large vectors 26 deg apart, where a looser test than the product of the lengths passes
+    b = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.5]) * 10.0
+    c = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.25]) * 10.0
+    assert kernels.parallel_ratio(b, c) == 0.0 and kernels.parallel_ratio(c, b) == 0.0
+    # finish: the output is candidate min(1, scale), max_safe candidate scale; the ratio is
+    # |output| / |request|; limited when any axis is below what was asked
+    cand, req = np.array([0.3, 0, 0, 0, 0, 0.04]), np.array([0.3, 0, 0, 0, 0, 0.04])
+    out, safe, ratio, limited = kernels.finish(cand, req, 0.5, 1.0 - 1e-9)
+    np.testing.assert_array_equal(out, 0.5 * cand)
+    np.testing.assert_array_equal(safe, 0.5 * cand)
+    assert ratio == pytest.approx(0.5, rel=1e-15) and limited
+    out, safe, ratio, limited = kernels.finish(cand, req, 2.0, 1.0 - 1e-9)
+    np.testing.assert_array_equal(out, cand)
+    np.testing.assert_array_equal(safe, 2.0 * cand)
+    assert ratio == pytest.approx(1.0, rel=1e-15) and not limited
+    # cut below the request on one axis only: (0.3, 0.02) of (0.3, 0.04)
+    out, safe, ratio, limited = kernels.finish(np.array([0.3, 0, 0, 0, 0, 0.02]), req, 3.0,
+                                               1.0 - 1e-9)
+    assert limited and ratio == pytest.approx((0.09 + 0.0004) ** 0.5 / (0.09 + 0.0016) ** 0.5,
+                                              rel=1e-15)
+    out, safe, ratio, limited = kernels.finish(np.zeros(6), np.zeros(6), 1.0, 1.0 - 1e-9)
+    assert ratio == 1.0 and not limited
+    # brake_vector: -tau sign(qdot); a rate at most sign_zero of the largest counts as still
+    torques = np.array([10.0, 20.0, 30.0, 40.0])
+    np.testing.assert_array_equal(
+        kernels.brake_vector(torques, np.array([2.0, -1.0, 2e-9, -2e-9 * (1 + 1e-9)]), 1e-9),
+        [-10.0, 20.0, 0.0, 40.0])
+    np.testing.assert_array_equal(kernels.brake_vector(torques, np.zeros(4), 1e-9),
+                                  np.zeros(4))
