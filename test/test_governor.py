@@ -431,11 +431,12 @@ def test_fail_safes_zero_the_output_with_a_reason(estimator):
         assert (out.level, out.reason) == (ERROR, reason)
         assert not out.twist.any() and not out.max_safe.any() and out.scale == 0.0
 
-    for cmd in ([math.nan, 0, 0, 0, 0, 0], [0, 0, 0, 0, math.inf, 0], [1.0, 0, 0, 0, 0]):
+    for cmd in ([math.nan, 0, 0, 0, 0, 0], [0, 0, 0, 0, math.inf, 0], [1.0, 0, 0, 0, 0],
+                [0.1, 0, 0, 0, 0, 0, 0], [[0.1, 0, 0, 0, 0, 0]]):
         zeroed(gov.step(CONFIG_1, cmd), 'non-finite command')
     zeroed(gov.step(None, [1.0, 0, 0, 0, 0, 0], 'joint states stale'), 'joint states stale')
     zeroed(gov.step(None, [1.0, 0, 0, 0, 0, 0]), 'no joint state')
-    for q in (np.array([0.0, math.nan, 0, 0, 0, 0]), np.zeros(5)):
+    for q in (np.array([0.0, math.nan, 0, 0, 0, 0]), np.zeros(5), np.zeros(7), np.zeros((1, 6))):
         zeroed(gov.step(q, [1.0, 0, 0, 0, 0, 0]), 'non-finite joint state')
     # Wrist yaw at 90 deg lines the roll axis up with the pitch axes: rank 5 (singular). The
     # lost direction is not reachable: its residual is 0.962, over the 1 % tolerance.
