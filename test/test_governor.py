@@ -193,6 +193,12 @@ def test_proportional_stick_shaping_by_hand():
     out = gov.step(CONFIG_1, 0.02 * roll)
     np.testing.assert_allclose(out.twist, 0.4 * paper_by_hand(gov, CONFIG_1, roll)[0] * roll,
                                rtol=1e-9)
+    # each axis alone, half deflected: half the safe speed along it
+    for axis in range(6):
+        unit = np.eye(6)[axis]
+        out = gov.step(CONFIG_1, unit * (1.0 if axis < 3 else 0.025))
+        np.testing.assert_allclose(out.twist, 0.5 * paper_by_hand(gov, CONFIG_1, unit)[0] * unit,
+                                   rtol=1e-9, err_msg=str(axis))
     # a stick past full scale on a slower axis: (0.4, 5.0 -> 1) m/s / 2 is along (0.2, 1)
     u = np.array([0.2, 1.0, 0, 0, 0, 0])
     out = gov.step(CONFIG_1, [0.4, 5.0, 0, 0, 0, 0])
@@ -320,6 +326,12 @@ def test_full_deflection_cuts_a_nominal_speed_above_the_safe_one_along_the_stick
     np.testing.assert_allclose(out.twist, paper_by_hand(gov, CONFIG_1, u)[0] * u, rtol=1e-9,
                                atol=1e-15)
     assert (out.level, out.reason) == (WARN, 'limited by estimator')
+    # each axis alone
+    for axis in range(6):
+        unit = np.eye(6)[axis]
+        out = gov.step(CONFIG_1, 0.5 * unit)
+        np.testing.assert_allclose(out.twist, paper_by_hand(gov, CONFIG_1, unit)[0] * unit,
+                                   rtol=1e-9, err_msg=str(axis))
 
 
 def test_clip_worked_example():
