@@ -24,9 +24,11 @@ Layer: a tool of the repository, outside the package.
 import argparse
 import ast
 import json
+import math
 import os
 import re
 import shlex
+import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -64,8 +66,8 @@ TESTS = ('test/test_governor.py', 'test/test_kernels.py', 'test/test_paper.py')
 DESELECT = ('not after_warm and not cli_ and not damped_pinv_equals and '
             'not (never_exceeds and braked_stop)')
 
-# Survivors that no test can kill, keyed by (function, operator, the original source line,
-# stripped): the reason. bench/mutation.json marks each survivor found here.
+# Survivors that no test can kill, keyed by (function, the original line, the mutated line),
+# both stripped: why. bench/mutation.json marks each survivor found here.
 EQUIVALENT = {
 }
 
@@ -114,10 +116,10 @@ def config_text(python, timeout):
             '[cosmic-ray.distributor]\nname = "local"\n')
 
 
-def source_line(path, line):
-    """Return a line of a file, stripped."""
-    with open(path) as stream:
-        return stream.read().splitlines()[line - 1].strip()
+def changed_line(diff, sign):
+    """Return the first line a mutant's diff removes (``-``) or adds (``+``), stripped."""
+    return next(line[1:].strip() for line in diff.splitlines()
+                if line.startswith(sign) and not line.startswith(sign * 3))
 
 
 def skip_outside_the_law(session):
@@ -167,17 +169,31 @@ def summary(session):
             counts['survived'] += 1
             path = str(spec.module_path)
             function = lines[path][spec.start_pos[0]]
-            original = source_line(path, spec.start_pos[0])
-            reason = EQUIVALENT.get((function, spec.operator_name, original))
+            original, mutated = changed_line(result.diff, '-'), changed_line(result.diff, '+')
+            reason = EQUIVALENT.get((function, original, mutated))
             counts['equivalent'] += reason is not None
             survivors.append({'module': os.path.relpath(path, REPO), 'function': function,
                               'line': spec.start_pos[0], 'operator': spec.operator_name,
-                              'source': original, 'diff': result.diff,
+                              'source': original, 'mutated': mutated,
                               'equivalent': reason})
     survivors.sort(key=lambda s: (s['module'], s['line'], s['operator']))
     real = counts['mutants'] - counts['equivalent']
     counts['score'] = counts['killed'] / real if real else 1.0
     return counts, survivors
+
+
+def run(cosmic_ray, config, args, env):
+    """Run the unmutated tests, then every pending mutant; return both durations [s]."""
+    start = time.monotonic()
+    baseline = subprocess.run(shlex.split(test_command(args.python)), cwd=REPO, env=env,
+                              capture_output=True, text=True, check=False)
+    if baseline.returncode != 0:
+        print(baseline.stdout + baseline.stderr)
+        raise SystemExit('the tests fail on the unmutated source: no mutation run')
+    baseline_s = time.monotonic() - start
+    start = time.monotonic()
+    subprocess.run([cosmic_ray, 'exec', config, args.session], cwd=REPO, env=env, check=True)
+    return baseline_s, time.monotonic() - start
 
 
 def main(argv=None):
@@ -193,6 +209,11 @@ def main(argv=None):
                         help='seconds for one mutant before it counts as killed')
     parser.add_argument('--init-only', action='store_true',
                         help='make the session and count the mutants, run none')
+    parser.add_argument('--retest-survivors', action='store_true',
+                        help="forget an existing session's survivors, so that they are tested "
+                        'again (after a test was added)')
+    parser.add_argument('--report', action='store_true',
+                        help="write and print an existing session's results, run nothing")
     args = parser.parse_args(argv)
     args.python = os.path.abspath(args.python)
     cosmic_ray = os.path.join(os.path.dirname(sys.executable), 'cosmic-ray')
@@ -207,33 +228,34 @@ def main(argv=None):
             print(f'{skip_outside_the_law(args.session)} mutants in the law', flush=True)
         if args.init_only:
             return 0
-        start = time.monotonic()
-        baseline = subprocess.run(shlex.split(test_command(args.python)), cwd=REPO, env=env,
-                                  capture_output=True, text=True, check=False)
-        if baseline.returncode != 0:
-            print(baseline.stdout + baseline.stderr)
-            raise SystemExit('the tests fail on the unmutated source: no mutation run')
-        baseline_s = time.monotonic() - start
-        start = time.monotonic()
-        subprocess.run([cosmic_ray, 'exec', config, args.session], cwd=REPO, env=env,
-                       check=True)
-        seconds = time.monotonic() - start
+        if args.retest_survivors:
+            with sqlite3.connect(args.session) as db:
+                db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
+        baseline_s = seconds = math.nan
+        if not args.report:
+            baseline_s, seconds = run(cosmic_ray, config, args, env)
     finally:
         os.unlink(config)
     counts, survivors = summary(args.session)
+    runs = []
+    if os.path.exists(args.out) and (args.report or args.retest_survivors):
+        with open(args.out) as stream:
+            runs = json.load(stream).get('runs', [])
+    if not args.report:
+        runs.append({'retest_survivors': args.retest_survivors,
+                     'baseline_s': round(baseline_s, 1), 'exec_s': round(seconds, 1)})
     doc = dict(counts, tool='cosmic-ray', law=LAW, excluded_operators=EXCLUDED_OPERATORS,
-               tests=TESTS, deselected=DESELECT, baseline_s=round(baseline_s, 1),
-               exec_s=round(seconds, 1), survivors=survivors)
+               tests=TESTS, deselected=DESELECT, runs=runs, survivors=survivors)
     with open(args.out, 'w') as stream:
         json.dump(doc, stream, indent=1)
         stream.write('\n')
     killed, mutants, equivalent = counts['killed'], counts['mutants'], counts['equivalent']
     print(f'{killed} of {mutants} mutants killed, {equivalent} survivors equivalent: '
-          f"{100 * counts['score']:.1f} % of the others killed ({seconds:.0f} s; "
-          f'{baseline_s:.1f} s the unmutated run)')
+          f"{100 * counts['score']:.1f} % of the others killed; runs: {runs}")
     for s in survivors:
         tag = '' if s['equivalent'] is None else '  [equivalent]'
-        print(f"{s['module']}:{s['line']} {s['function']} {s['operator']}: {s['source']}{tag}")
+        print(f"{s['module']}:{s['line']} {s['function']} {s['operator']}{tag}\n"
+              f"    - {s['source']}\n    + {s['mutated']}")
     return 0 if all(s['equivalent'] for s in survivors) else 1
 
 
