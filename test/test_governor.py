@@ -346,6 +346,13 @@ def test_clip_worked_example():
     assert fast.scale == pytest.approx(safe / 0.5, rel=1e-9)
     assert fast.scale == pytest.approx(0.1525, abs=1e-4)
     assert (fast.level, fast.reason) == (WARN, 'limited by estimator (clipped)')
+    # a command within 1e-9 of the safe speed counts as not limited (OK); 1e-8 over is cut
+    # (WARN); both say clipped
+    near = gov.step(CONFIG_1, [safe * (1 + 1e-11), 0, 0, 0, 0, 0])
+    assert (near.level, near.reason) == (OK, 'within limits (clipped)')
+    assert near.twist[0] == pytest.approx(safe, rel=1e-12)
+    over = gov.step(CONFIG_1, [safe * (1 + 1e-8), 0, 0, 0, 0, 0])
+    assert (over.level, over.reason) == (WARN, 'limited by estimator (clipped)')
     # 0.2 m/s in x and 0.01 rad/s in yaw, together: one scale keeps the direction, 0.381 ->
     # (0.07626 m/s, 0.00381 rad/s)
     cmd = np.array([0.2, 0, 0, 0, 0, 0.01])
@@ -511,6 +518,9 @@ def test_braked_stop_worked_example():
     got = margin.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
     assert got.max_safe[0] == pytest.approx(0.9 * out.max_safe[0], rel=1e-9)
     assert got.v_max == pytest.approx(got.max_safe[0], rel=1e-12)
+    # yaw alone: w_max is the allowed rate, v_max nan
+    out = gov.step(CONFIG_1, [0, 0, 0, 0, 0, 0.05])
+    assert out.w_max == pytest.approx(out.max_safe[5], rel=1e-12) and math.isnan(out.v_max)
     # together with yaw: v_max and w_max are each part of the allowed twist
     out = gov.step(CONFIG_1, [0.2, 0, 0, 0, 0, 0.01])
     np.testing.assert_allclose([out.v_max, out.w_max], out.max_safe[[0, 5]], rtol=1e-12)

@@ -171,6 +171,9 @@ def test_the_laws_small_kernels_by_hand():
     v, t = kernels.ramp_speed(100.0, 0.6, 3.0, 6.0)
     assert t == pytest.approx(0.036 ** 0.5, rel=1e-15)
     assert v == pytest.approx(25.0 * 0.036 ** 0.5, rel=1e-15)
+    # a small load still resists: 0.5 N, t_end = sqrt(3 0.6 18 / (9 0.5)) = sqrt(7.2)
+    v, t = kernels.ramp_speed(0.5, 0.6, 3.0, 6.0)
+    assert (v, t) == (pytest.approx(0.125 * 7.2 ** 0.5, rel=1e-15), pytest.approx(7.2 ** 0.5))
     for load in (0.0, -1.0, float('nan'), float('inf')):
         v, t = kernels.ramp_speed(load, 0.6, 3.0, 6.0)
         assert v == 0.0 and t != t
