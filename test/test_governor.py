@@ -311,6 +311,15 @@ def test_full_deflection_with_one_stick_full_and_the_other_nominal():
     assert (out.level, out.reason) == (level, f'{why} (linear full deflection)')
 
 
+def test_full_deflection_with_a_zero_nominal_speed_moves_only_at_full_deflection():
+    gov = srms_governor(mode='full_deflection', nominal_linear_speed=0.0)
+    out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
+    assert (out.level, out.reason) == (OK, 'no motion commanded') and not out.twist.any()
+    out = gov.step(CONFIG_1, [0.99, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(out.twist, paper_by_hand(gov, CONFIG_1, UNIT_X)[0] * UNIT_X,
+                               rtol=1e-9)
+
+
 def test_full_deflection_cuts_a_nominal_speed_above_the_safe_one_along_the_stick():
     # Below the threshold with nominal 1 m/s (above the safe speed): the stick's direction at
     # the safe speed along it, whatever the stick's length: (0.3, 0.4, 0) has length 0.5
@@ -558,6 +567,8 @@ def test_joint_state_monitor():
         "JointState lacks joints ['wrist_roll']"
     assert mon.update(names, positions[:6], None, 10.7) == \
         'JointState has 7 names but 6 positions'
+    assert mon.update(names[:6], positions, None, 10.7) == \
+        'JointState has 6 names but 7 positions'
     bad = list(positions)
     bad[2] = math.nan
     assert mon.update(names, bad, None, 10.7) == \
