@@ -311,6 +311,40 @@ def test_full_deflection_with_one_stick_full_and_the_other_nominal():
     assert (out.level, out.reason) == (level, f'{why} (linear full deflection)')
 
 
+def test_full_deflection_cuts_only_the_part_whose_nominal_is_too_fast():
+    # nominal translation 1 m/s (above the safe speed), X and yaw at 0.5: the translation is cut
+    # to its part of k1 intent, the rotation keeps 0.5 x its nominal 0.00869174 rad/s; a
+    # uniform scale of the whole twist instead would slow the rotation too
+    gov = srms_governor(mode='full_deflection', nominal_linear_speed=1.0)
+    cfg = gov.config
+    intent = np.array([0.5 * cfg.max_linear_speed, 0, 0, 0, 0, 0.5 * cfg.max_angular_speed])
+    k1 = paper_by_hand(gov, CONFIG_1, intent)[0]
+    candidate = np.array([k1 * intent[0], 0, 0, 0, 0, 0.5 * 0.00869174])
+    assert candidate[5] < k1 * intent[5]                 # the rotation's nominal is not cut
+    k2 = paper_by_hand(gov, CONFIG_1, candidate)[0]
+    out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0.5])
+    np.testing.assert_allclose(out.twist, candidate * min(1.0, k2), rtol=1e-9, atol=1e-15)
+    assert (out.level, out.reason) == (WARN, 'limited by estimator')
+
+
+def test_the_reason_names_the_part_the_brakes_cannot_resist():
+    # _no_resistance from the paper's scalars by hand: translation resisted (V_max 0.08 m/s),
+    # rotation not (omega_max 0, T_max -3 N m)
+    from rms_rate_governor.core.governor import _no_resistance
+
+    nan = math.nan
+    scalars = kernels.PaperScalars(f_max=50.0, t_max=-3.0, inertia_base=nan,
+                                   inertia_payload=nan, t_end_linear=nan, t_end_angular=nan,
+                                   v_max=0.08, w_max=0.0, rate_sum=1.0, v_norm=0.1, w_norm=0.1,
+                                   rate_bound=nan)
+    assert _no_resistance(scalars) == \
+        'the brakes cannot resist rotation about the command (T_max = -3 N m)'
+    assert _no_resistance(scalars._replace(v_max=0.0, f_max=-2.0)) == \
+        'the brakes cannot resist translation along the command (F_max = -2 N)'
+    assert _no_resistance(scalars._replace(w_max=0.01)) == ''
+    assert _no_resistance(scalars._replace(w_norm=0.0, w_max=nan)) == ''
+
+
 def test_full_deflection_with_a_zero_nominal_speed_moves_only_at_full_deflection():
     gov = srms_governor(mode='full_deflection', nominal_linear_speed=0.0)
     out = gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0])
