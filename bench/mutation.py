@@ -100,6 +100,12 @@ _DIVIDE_BY_ZERO = ("in this run's Python kernels a joint rate of exactly 0 gives
                    '= inf (numpy floats), which min ignores, as the original skips it; '
                    'compiled, numba raises ZeroDivisionError there and the governor answers '
                    'zero, which a command with a joint exactly at rest would show')
+_ERROR_LAST = 'ERROR is the highest level: >= ERROR is == ERROR'
+_SHORTCUT = ('the ratio is never negative, so the shortcut is never taken: the governor asks '
+             'again along the output, which gives the same allowed multiple to rounding')
+_AT_EQUALITY = ('at equality the cut gives stick * top / size = stick * nominal, what the '
+                'uncut branch gives')
+_CLIP_BITS = 'in clip the governor does not read the full-deflection bits'
 _STILL = 'a rate of 0 is never above sign_zero times the largest, so its sign is never taken'
 _CONDITION = 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= (1.0 - 1e-12) * na * nb:'
 EQUIVALENT = {
@@ -109,6 +115,22 @@ EQUIVALENT = {
      'if s.w_norm > 0.0 and not s.w_max > 1.0:'): _RESISTANCE,
     ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
      'if s.w_norm != 0.0 and not s.w_max > 0.0:'): _NORM,
+    ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
+     'if s.w_norm > 0.0 and not s.w_max < 0.0:'): _RESISTANCE,
+    ('zero', 'scale=0.0 if level == ERROR else 1.0)', 'scale=0.0 if level >= ERROR else 1.0)'):
+        _ERROR_LAST,
+    ('Governor._step', 'if first.scale <= 0.0:', 'if first.scale == 0.0:'): _SCALE,
+    ('Governor._step', 'if ratio > 0.0:', 'if ratio < 0.0:'): _SHORTCUT,
+    ('mode_candidate', 'elif size * nominal > top:', 'elif size * nominal >= top:'):
+        _AT_EQUALITY,
+    ('mode_candidate', 'return stick.copy(), stick.copy(), 0',
+     'return stick.copy(), stick.copy(), -1'): _CLIP_BITS,
+    ('paper_estimate',
+     'residual = math.sqrt(res) / math.sqrt(norm) if norm > 0.0 else math.inf',
+     'residual = math.sqrt(res) / math.sqrt(norm) if norm != 0.0 else math.inf'
+     ): _NORM,
+    ('paper_estimate', 'if v_max > 0.0:', 'if v_max != 0.0:'): _SPEED,
+    ('paper_estimate', 'if w_max > 0.0:', 'if w_max > -1.0:'): _NAN_EITHER,
     ('Governor._settings', 'if self._settings_for is not self.config:',
      'if self._settings_for != self.config:'): _SETTINGS,
     ('Governor._step', 'if not kernels.norm_squared(intent) > 0.0:',
