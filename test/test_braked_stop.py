@@ -381,8 +381,17 @@ def test_with_springs_a_slower_output_is_vouched_for_itself():
     stopper = governor._stopper
     use, limit, _ = stopper.within(governor.config, CONFIG_2, jinv @ (0.8 * w_max * np.eye(6)[5]))
     assert use > 1.0 and limit == 'stop_time'
+    # the output at the allowed speed is what the search vouched: nothing is integrated again
+    asked = []
+    within = stopper.within
+
+    def recorded(*args, **kwargs):
+        asked.append(args)
+        return within(*args, **kwargs)
+    stopper.within = recorded
     full = governor.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
     assert full.level != ERROR and full.twist[5] == pytest.approx(w_max, rel=1e-9)
+    assert not asked
     capped = srms_governor(max_angular_speed=0.8 * w_max, **values)
     out = capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
     assert out.level == ERROR and not np.any(out.twist)

@@ -138,6 +138,43 @@ def test_clip_gives_the_hand_computed_speed_on_every_axis(q, overrides):
         assert paper_by_hand(gov, CONFIG_2, np.eye(6)[3])[1] == 'joint_rate'
 
 
+def _inertia_by_parallel_axes(body, point, axis):
+    # the body's inertia about the axis through point (as paper_by_hand)
+    r = body.com - point
+    return axis @ body.inertia @ axis + body.mass * (r @ r - (r @ axis) ** 2)
+
+
+def test_rotation_of_a_light_base_by_hand():
+    # with the orbiter as light as a payload would be, the base's inertia about the tip (mostly
+    # its mass times the distance squared) sets the rotation speed: yaw at configuration 1 by
+    # hand, with the base's inertia under 1 kg m^2 so that a term of it dropped or misplaced shows
+    gov = srms_governor(mode='clip', base_mass=1e-3, base_inertia=[1e-3, 0, 0, 1e-3, 0, 1e-3])
+    yaw = np.array([0, 0, 0, 0, 0, 1.0])
+    state = gov.arm.state(CONFIG_1)
+    i_base = _inertia_by_parallel_axes(gov.config.base, state.tip_in_base,
+                                       state.rot_base_command @ yaw[3:])
+    assert 0.0 < i_base < 1.0
+    k, binding, _, w_max = paper_by_hand(gov, CONFIG_1, yaw)
+    out = gov.step(CONFIG_1, yaw)
+    assert out.binding == binding and out.scale == pytest.approx(k, rel=1e-9)
+    assert out.w_max == pytest.approx(w_max, rel=1e-9)
+
+
+def test_rotation_of_a_light_payload_by_hand():
+    # the same for the payload: a gram at the tool's origin with 1e-3 kg m^2 about every axis
+    gov = srms_governor(mode='clip', payload_mass=1e-3, payload_com=[0.0, 0.0, 0.0],
+                        payload_inertia=[1e-3, 0, 0, 1e-3, 0, 1e-3])
+    yaw = np.array([0, 0, 0, 0, 0, 1.0])
+    state = gov.arm.state(CONFIG_1)
+    i_payload = _inertia_by_parallel_axes(gov.config.payload, np.zeros(3),
+                                          state.rot_tool_command @ yaw[3:])
+    assert i_payload == pytest.approx(1e-3, rel=1e-12)
+    k, binding, _, w_max = paper_by_hand(gov, CONFIG_1, yaw)
+    out = gov.step(CONFIG_1, yaw)
+    assert out.binding == binding and out.scale == pytest.approx(k, rel=1e-9)
+    assert out.w_max == pytest.approx(w_max, rel=1e-9)
+
+
 def test_brake_delay_and_margin_by_hand():
     # yaw at configuration 1 with brake_delay 0.2 s and speed_margin 0.9: the angle is
     # omega t_d + A (omega / omega_max)^2 <= A, A = 10 deg; the positive root, times 0.9
@@ -507,9 +544,12 @@ def test_fail_safes_zero_the_output_with_a_reason(estimator):
     assert s[-1] < 1e-9
     zeroed(gov.step(singular, u[:, -1] / np.max(np.abs(u[:, -1]))),
            'direction not reachable at this configuration (residual 0.962 > 0.01: singular)')
+    refused = allowed_along(gov, singular, u[:, -1])
+    assert refused.scale == 0.0 and refused.reason.startswith('direction not reachable')
     # No command: zero, not an error.
     out = gov.step(CONFIG_1, [0.0] * 6)
     assert (out.level, out.reason) == (OK, 'no motion commanded') and not out.twist.any()
+    assert out.scale == 1.0
     # a Jacobian that is not finite (pinocchio's frame data spoilt)
     frame_data = gov.arm.frame_data
 
@@ -519,6 +559,15 @@ def test_fail_safes_zero_the_output_with_a_reason(estimator):
         return tuple(data)
     gov.arm.frame_data = spoilt
     zeroed(gov.step(CONFIG_1, [0.5, 0, 0, 0, 0, 0]), 'non-finite Jacobian')
+
+
+@BOTH
+def test_joint_rates_unusable_when_either_check_is_not_finite(estimator):
+    # the residual and the joint rates' sum are each checked for being finite, alone and together
+    gov = srms_governor(estimator=estimator)
+    for residual, total in ((0.0, math.inf), (math.nan, 1.0), (math.inf, math.nan)):
+        assert gov._unusable(residual, total) == 'non-finite joint rates (singular Jacobian)'
+    assert gov._unusable(0.0, 1.0) == ''
 
 
 @pytest.mark.parametrize('estimator, reason', [

@@ -233,6 +233,12 @@ def test_the_laws_small_kernels_by_hand():
                                               rel=1e-15)
     out, safe, ratio, limited = kernels.finish(np.zeros(6), np.zeros(6), 1.0, 1.0 - 1e-9)
     assert ratio == 1.0 and not limited
+    # the band's edge: an axis exactly at request (1 - 1e-9) - 1e-15 is not limited, one ulp
+    # below it is
+    edge = 0.3 * (1.0 - 1e-9) - 1e-15
+    for value, expected in ((edge, False), (np.nextafter(edge, 0.0), True)):
+        cand = np.array([value, 0, 0, 0, 0, 0])
+        assert kernels.finish(cand, np.array([0.3, 0, 0, 0, 0, 0]), 1.0, 1.0 - 1e-9)[3] == expected
     # brake_vector: -tau sign(qdot); a rate at most sign_zero of the largest counts as still
     torques = np.array([10.0, 20.0, 30.0, 40.0])
     np.testing.assert_array_equal(
