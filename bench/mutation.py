@@ -3,8 +3,9 @@ The mutation run of the law (``make mutation``): cosmic-ray over kernels.py and 
 
 Each mutant is one change of one operator, comparison, number, ``not``, ``and``/``or``,
 ``break``/``continue`` or loop, in the functions of :data:`LAW` only, made in place in the source
-tree; ``test_kernels.py``, ``test_governor.py`` and ``test_paper.py`` then run against it and kill
-it when any test fails (``pytest -x``: the first failure ends the run). The tests run with
+tree; ``test_kernels.py``, ``test_governor.py``, ``test_paper.py`` and the governor's test of a
+slower output with joint springs (``test_braked_stop.py``) then run against it and kill it when
+any test fails (``pytest -x``: the first failure ends the run). The tests run with
 ``RMS_PYTHON_KERNELS=1`` (test/conftest.py): kernels.py runs as Python, so no mutant is compiled,
 and stop_kernel.py stays compiled, so the ``braked_stop`` cases cost what they cost in the suite.
 Left out of each run (:data:`DESELECT`): ``test_after_warm_*`` (it counts numba's loaded kernels,
@@ -62,7 +63,9 @@ EXCLUDED_OPERATORS = (
 )
 
 # test_governor.py first: its worked examples kill most mutants in a second
-TESTS = ('test/test_governor.py', 'test/test_kernels.py', 'test/test_paper.py')
+TESTS = ('test/test_governor.py', 'test/test_kernels.py', 'test/test_paper.py',
+         # the governor's vouching of a slower output with joint springs
+         'test/test_braked_stop.py::test_with_springs_a_slower_output_is_vouched_for_itself')
 DESELECT = ('not after_warm and not cli_ and not damped_pinv_equals and '
             'not (never_exceeds and braked_stop)')
 
@@ -83,7 +86,8 @@ _CLIP_NAME = "'clip' sorts before 'full_deflection' and 'proportional': <= 'clip
 _ONE = "the index -1 of a one-element record array, or of a vector's shape, is the index 0"
 _LONGER = 'the array made one element longer is read on its first elements only'
 _NAN_EITHER = 't_end is nan exactly where the speed is 0, so either branch stores nan'
-_RATE_SUM = 'rate_sum is only tested for being finite, which -1 plus a sum is exactly when it is'
+_RATE_SUM = ('rate_sum is only tested for being finite, which a sum plus -1 or 1 is exactly '
+             'when the sum is')
 _RESISTANCE = ('_no_resistance runs only when paper_scale gave nan, which one commanded part '
                'with no positive speed caused; the translation is asked first, so the rotation '
                'test is reached only when the rotation is that part')
@@ -108,7 +112,43 @@ _AT_EQUALITY = ('at equality the cut gives stick * top / size = stick * nominal,
 _CLIP_BITS = 'in clip the governor does not read the full-deflection bits'
 _STILL = 'a rate of 0 is never above sign_zero times the largest, so its sign is never taken'
 _CONDITION = 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= (1.0 - 1e-12) * na * nb:'
+_UNIQUE = ('lookup maps each distinct name once, so it never has more entries than names: '
+           '!= is <')
+_RATIO_SIGN = ('parallel_ratio returns |b| / |a| or 0, never a negative number: != 0 is > 0')
+_PART_BIT = 'part is 0 or 1, where 1 << part and 1 + part are both 1 and 2'
+_NB_ZERO = 'with nb = 0 the mutant returns nb / na = 0, what the original returns'
+_OMEGA = _NOT_NEGATIVE.format("the paper's omega_max (ramp_speed gives 0 or a positive speed)")
+_ESTIMATORS = ("the estimators are 'braked_stop' and 'paper' (validated), and 'paper' sorts "
+               "after 'braked_stop': <= 'braked_stop' is == 'braked_stop'")
 EQUIVALENT = {
+    ('JointStateMonitor._map',
+     'self._index = None if self._missing or len(lookup) != len(names) else np.array(',
+     'self._index = None if self._missing or len(lookup) < len(names) else np.array('): _UNIQUE,
+    ('mode_candidate', 'if mode == CLIP:', 'if mode >= CLIP:'): _CLIP_LAST,
+    ('Governor._step', 'if ratio > 0.0:', 'if ratio != 0.0:'): _RATIO_SIGN,
+    ('mode_candidate', 'full |= 1 << part', 'full |= 1 + part'): _PART_BIT,
+    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb >= 0.0 and np.sum(a * b) >= '
+     '(1.0 - 1e-12) * na * nb:'): _NB_ZERO,
+    ('parallel_ratio', _CONDITION, 'if na > 1.0 and nb > 0.0 and np.sum(a * b) >= '
+     '(1.0 - 1e-12) * na * nb:'): _PARALLEL,
+    ('Governor._braked_stop', "w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''",
+     "w_max=scale * w_norm if w_norm != 0.0 else math.nan), ''"): _NORM,
+    ('_no_resistance', 'if s.v_norm > 0.0 and not s.v_max > 0.0:',
+     'if s.v_norm != 0.0 and not s.v_max > 0.0:'): _NORM,
+    ('cap_scale', 'if w_norm > 0.0 and max_angular / w_norm < scale:',
+     'if w_norm != 0.0 and max_angular / w_norm < scale:'): _NORM,
+    ('finish', 'ratio = math.sqrt(got) / math.sqrt(req) if req > 0.0 else 1.0',
+     'ratio = math.sqrt(got) / math.sqrt(req) if req != 0.0 else 1.0'): _NORM,
+    ('paper_scale', 'if not w_max > 0.0:', 'if not w_max != 0.0:'): _OMEGA,
+    ('paper_estimate', 'if i_base > 0.0 and i_payload > 0.0:',
+     'if i_base != 0.0 and i_payload > 0.0:'): _INERTIA,
+    ('paper_estimate', 'if i_base > 0.0 and i_payload > 0.0:',
+     'if i_base > 0.0 and i_payload != 0.0:'): _INERTIA,
+    ('paper_estimate', 'total = 0.0', 'total = 1.0'): _RATE_SUM,
+    ('paper_estimate', 'if v_max > 0.0:', 'if v_max >= 0.0:'): _NAN_EITHER,
+    ('paper_estimate', 'prm = prm[0]', 'prm = prm[ -1]'): _ONE,
+    ('Governor.allowed', "if cfg.estimator == 'braked_stop':",
+     "if cfg.estimator <= 'braked_stop':"): _ESTIMATORS,
     ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
      'if s.w_norm > -1.0 and not s.w_max > 0.0:'): _RESISTANCE,
     ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
