@@ -392,6 +392,10 @@ def test_with_springs_a_slower_output_is_vouched_for_itself():
     full = governor.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
     assert full.level != ERROR and full.twist[5] == pytest.approx(w_max, rel=1e-9)
     assert not asked
+    # a command slower than the allowed speed is the same output as a cap's: zero, with why
+    slow = governor.step(CONFIG_2, 0.8 * w_max * np.eye(6)[5])
+    assert slow.level == ERROR and not np.any(slow.twist)
+    assert 'slower stop is not always shorter' in slow.reason and 'stop_time' in slow.reason
     capped = srms_governor(max_angular_speed=0.8 * w_max, **values)
     out = capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
     assert out.level == ERROR and not np.any(out.twist)

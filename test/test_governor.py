@@ -262,6 +262,31 @@ def test_proportional_sticks_of_different_deflections_by_hand():
     assert (out.level, out.reason) == (OK, 'within limits')
 
 
+@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
+def test_an_output_along_the_stick_is_not_asked_again(estimator):
+    # proportional, one part deflected: the output is a multiple of the stick's direction, so
+    # the allowed multiple along it follows from the first answer by its length; asking again
+    # (a second braked_stop search) would double the command's cost for the same number. With
+    # the cap binding, the output is exactly as long as the twist the stick asks for (ratio 1).
+    for caps, sticks in (({}, ([0.5, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0.02],
+                               [0.4, 0, 0.3, 0, 0, 0])),
+                         ({'max_linear_speed': 0.01}, ([0.5, 0, 0, 0, 0, 0],))):
+        gov = srms_governor(mode='proportional', estimator=estimator, **caps)
+        asked = []
+        allowed = gov.allowed
+
+        def counted(state, jinv, direction, asked=asked, allowed=allowed):
+            asked.append(np.array(direction))
+            return allowed(state, jinv, direction)
+        gov.allowed = counted
+        for stick in sticks:
+            asked.clear()
+            out = gov.step(CONFIG_1, stick)
+            assert out.level != ERROR and out.twist.any() and len(asked) == 1, (caps, stick)
+            parallel_part(out.twist, np.asarray(stick))
+    assert out.binding == 'linear_cap' and out.twist[0] == pytest.approx(0.005, rel=1e-12)
+
+
 def test_a_refusal_of_the_output_direction_is_zero_with_its_reason():
     # when the mode's output no longer points along the stick, the governor asks again along
     # the output; a refusal there is a zero with its reason, as the first one is
