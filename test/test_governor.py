@@ -690,6 +690,8 @@ def test_joint_state_monitor():
     # not kept
     assert mon.update(names, positions, 10.0, 10.0, velocities=velocities[:6]) is None
     assert mon.qdot is None
+    assert mon.update(names, positions, 10.0, 10.0, velocities=velocities + [2.0]) is None
+    assert mon.qdot is None
     spoilt = list(velocities)
     spoilt[0] = math.inf
     assert mon.update(names, positions, 10.0, 10.0, velocities=spoilt) is None
