@@ -400,6 +400,15 @@ def test_with_springs_a_slower_output_is_vouched_for_itself():
     out = capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
     assert out.level == ERROR and not np.any(out.twist)
     assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
+    # the same for a joint-rate limit that slows it to 0.8: a bound other than the estimator's
+    # is never taken as vouched
+    rates = np.asarray(governor.config.joint_rate_limits)
+    moving = np.abs(jinv @ np.eye(6)[5]) > 0.0
+    bound = np.min(rates[moving] / np.abs(jinv @ np.eye(6)[5])[moving])
+    limited = srms_governor(joint_rate_limits=list(rates * 0.8 * w_max / bound), **values)
+    out = limited.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
+    assert out.level == ERROR and not np.any(out.twist)
+    assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
     # and a cap the stop keeps within is published
     fine = srms_governor(max_angular_speed=0.5 * w_max, **values)
     out = fine.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])

@@ -467,6 +467,10 @@ def test_clip_worked_example():
     np.testing.assert_allclose(fast.twist, k * cmd, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(fast.twist[[0, 5]], [0.07626, 0.00381], atol=5e-6)
     assert (fast.level, fast.reason) == (WARN, 'limited by estimator (clipped)')
+    # a command exactly at the linear cap (its allowed multiple exactly 1) passes unclipped
+    capped = srms_governor(mode='clip', max_linear_speed=0.01)
+    at_cap = capped.step(CONFIG_1, [0.01, 0, 0, 0, 0, 0])
+    assert at_cap.scale == 1.0 and (at_cap.level, at_cap.reason) == (OK, 'within limits')
 
 
 @pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
@@ -593,6 +597,10 @@ def test_joint_rates_unusable_when_either_check_is_not_finite(estimator):
     for residual, total in ((0.0, math.inf), (math.nan, 1.0), (math.inf, math.nan)):
         assert gov._unusable(residual, total) == 'non-finite joint rates (singular Jacobian)'
     assert gov._unusable(0.0, 1.0) == ''
+    # a residual exactly at direction_tolerance is reachable; one ulp above it is not
+    tolerance = gov.config.direction_tolerance
+    assert gov._unusable(tolerance, 1.0) == ''
+    assert gov._unusable(np.nextafter(tolerance, 1.0), 1.0).startswith('direction not reachable')
 
 
 @pytest.mark.parametrize('estimator, reason', [
