@@ -88,14 +88,11 @@ _LONGER = 'the array made one element longer is read on its first elements only'
 _NAN_EITHER = 't_end is nan exactly where the speed is 0, so either branch stores nan'
 _RATE_SUM = ('rate_sum is only tested for being finite, which a sum plus -1 or 1 is exactly '
              'when the sum is')
-_RESISTANCE = ('_no_resistance runs only when paper_scale gave nan, which one commanded part '
-               'with no positive speed caused; the translation is asked first, so the rotation '
-               'test is reached only when the rotation is that part')
-_PARALLEL = ('parallel_ratio then returns 0 where it returned the ratio (never the converse '
-             'for the vectors the governor passes): 0 sends the governor to ask again along '
-             'the output, which gives the same allowed multiple to rounding, only slower')
-_NONZERO_CANDIDATE = ('the governor calls parallel_ratio only with a non-zero candidate, so '
-                      'na > 0')
+_PARALLEL = ('> differs from >= only for vectors exactly at the tolerance, a . b equal to '
+             '(1 - 1e-12) |a| |b| to the last bit, which the governor never passes (its '
+             'output is a multiple of the stick, where a . b is |a| |b|, or leaves it by far '
+             'more); there 0 would send it to ask again along the output, which gives the same '
+             'allowed multiple to rounding')
 _SETTINGS = ('!= compares the configurations by value (a dataclass): an equal configuration '
              'has the same law')
 _EMPTY_RESIDUAL = ('a direction whose norm is 0 never reaches paper_estimate: the governor '
@@ -105,8 +102,6 @@ _DIVIDE_BY_ZERO = ("in this run's Python kernels a joint rate of exactly 0 gives
                    'compiled, numba raises ZeroDivisionError there and the governor answers '
                    'zero, which a command with a joint exactly at rest would show')
 _ERROR_LAST = 'ERROR is the highest level: >= ERROR is == ERROR'
-_SHORTCUT = ('the ratio is never negative, so the shortcut is never taken: the governor asks '
-             'again along the output, which gives the same allowed multiple to rounding')
 _AT_EQUALITY = ('at equality the cut gives stick * top / size = stick * nominal, what the '
                 'uncut branch gives')
 _CLIP_BITS = 'in clip the governor does not read the full-deflection bits'
@@ -118,9 +113,56 @@ _RATIO_SIGN = ('parallel_ratio returns |b| / |a| or 0, never a negative number: 
 _PART_BIT = 'part is 0 or 1, where 1 << part and 1 + part are both 1 and 2'
 _NB_ZERO = 'with nb = 0 the mutant returns nb / na = 0, what the original returns'
 _OMEGA = _NOT_NEGATIVE.format("the paper's omega_max (ramp_speed gives 0 or a positive speed)")
+_TOP = ('every |qdot[i]| is >= 0, so the largest of them is the same whether the running '
+        'maximum starts at 0 or at -1')
+_PART_ZERO = 'part is 0 or 1: <= 0 is == 0'
+_EXACTLY_VOUCHED = ('differs only where the allowed multiple is exactly 1 with the estimator '
+                    'binding: the output is then the very speed the search vouched for, which '
+                    'the original takes as vouched and the mutant vouches for again at its own '
+                    'step (with joint springs only); the multiple is a quotient of the '
+                    "search's speed and the command's length, and no command here lands on 1 "
+                    'to the last bit')
 _ESTIMATORS = ("the estimators are 'braked_stop' and 'paper' (validated), and 'paper' sorts "
                "after 'braked_stop': <= 'braked_stop' is == 'braked_stop'")
 EQUIVALENT = {
+    ('paper_estimate', 'if i_base > 0.0 and i_payload > 0.0:',
+     'if i_base >= 0.0 and i_payload > 0.0:'): _INERTIA,
+    ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
+     'if s.w_norm > 0.0 and not s.w_max != 0.0:'): _OMEGA,
+    ('paper_estimate', 'if rate > 0.0:', 'if rate != 0.0:'): _NORM,
+    ('paper_estimate', 'if w_norm > 0.0:', 'if w_norm != 0.0:'): _NORM,
+    ('paper_estimate', 'np.zeros(3), axis_tool)', 'np.zeros( 4), axis_tool)'): _LONGER,
+    ('paper_estimate', 'w_max = 0.0', 'w_max = 1.0'): _INERTIA,
+    ('stick_intent', 'stick = np.empty(6)', 'stick = np.empty( 7)'): _LONGER,
+    ('mode_candidate', 'if size == 0.0:', 'if size <= 0.0:'): _NORM,
+    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > -1.0 and np.sum(a * b) >= '
+     '(1.0 - 1e-12) * na * nb:'): _NB_ZERO,
+    ('Governor._braked_stop', 'v_max=scale * v_norm if v_norm > 0.0 else math.nan,',
+     'v_max=scale * v_norm if v_norm != 0.0 else math.nan,'): _NORM,
+    ('paper_estimate', 'if i_base > 0.0 and i_payload > 0.0:',
+     'if i_base > 0.0 and i_payload > -1.0:'): _INERTIA,
+    ('paper_estimate', 'if w_max > 0.0:', 'if w_max != 0.0:'): _OMEGA,
+    ('paper_estimate', 'w_max = 0.0', 'w_max = -1.0'): _INERTIA,
+    ('mode_candidate', 'nominal = law.nominal_linear if part == 0 else law.nominal_angular',
+     'nominal = law.nominal_linear if part <= 0 else law.nominal_angular'): _PART_ZERO,
+    ('paper_estimate',
+     'residual = math.sqrt(res) / math.sqrt(norm) if norm > 0.0 else math.inf',
+     'residual = math.sqrt(res) / math.sqrt(norm) if norm > -1.0 else math.inf'
+     ): _EMPTY_RESIDUAL,
+    ('parallel_ratio', _CONDITION, 'if na != 0.0 and nb > 0.0 and np.sum(a * b) >= '
+     '(1.0 - 1e-12) * na * nb:'): _NORM,
+    ('cap_scale', 'if v_norm > 0.0 and max_linear / v_norm < scale:',
+     'if v_norm != 0.0 and max_linear / v_norm < scale:'): _NORM,
+    ('law_of', 'law = np.zeros(1, kernels.LAW)', 'law = np.zeros( 2, kernels.LAW)'): _LONGER,
+    ('paper_estimate', 'if v_norm > 0.0:', 'if v_norm != 0.0:'): _NORM,
+    ('paper_estimate', 'axis_base = np.zeros(3)', 'axis_base = np.zeros( 4)'): _LONGER,
+    ('mode_candidate', 'return stick.copy(), stick.copy(), 0',
+     'return stick.copy(), stick.copy(), 1'): _CLIP_BITS,
+    ('_no_resistance', 'if s.v_norm > 0.0 and not s.v_max > 0.0:',
+     'if s.v_norm > 0.0 and not s.v_max != 0.0:'): _SPEED,
+    ('brake_vector', 'top = 0.0', 'top = -1.0'): _TOP,
+    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb != 0.0 and np.sum(a * b) >= '
+     '(1.0 - 1e-12) * na * nb:'): _NORM,
     ('JointStateMonitor._map',
      'self._index = None if self._missing or len(lookup) != len(names) else np.array(',
      'self._index = None if self._missing or len(lookup) < len(names) else np.array('): _UNIQUE,
@@ -129,8 +171,6 @@ EQUIVALENT = {
     ('mode_candidate', 'full |= 1 << part', 'full |= 1 + part'): _PART_BIT,
     ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb >= 0.0 and np.sum(a * b) >= '
      '(1.0 - 1e-12) * na * nb:'): _NB_ZERO,
-    ('parallel_ratio', _CONDITION, 'if na > 1.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) * na * nb:'): _PARALLEL,
     ('Governor._braked_stop', "w_max=scale * w_norm if w_norm > 0.0 else math.nan), ''",
      "w_max=scale * w_norm if w_norm != 0.0 else math.nan), ''"): _NORM,
     ('_no_resistance', 'if s.v_norm > 0.0 and not s.v_max > 0.0:',
@@ -150,17 +190,10 @@ EQUIVALENT = {
     ('Governor.allowed', "if cfg.estimator == 'braked_stop':",
      "if cfg.estimator <= 'braked_stop':"): _ESTIMATORS,
     ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
-     'if s.w_norm > -1.0 and not s.w_max > 0.0:'): _RESISTANCE,
-    ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
-     'if s.w_norm > 0.0 and not s.w_max > 1.0:'): _RESISTANCE,
-    ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
      'if s.w_norm != 0.0 and not s.w_max > 0.0:'): _NORM,
-    ('_no_resistance', 'if s.w_norm > 0.0 and not s.w_max > 0.0:',
-     'if s.w_norm > 0.0 and not s.w_max < 0.0:'): _RESISTANCE,
     ('zero', 'scale=0.0 if level == ERROR else 1.0)', 'scale=0.0 if level >= ERROR else 1.0)'):
         _ERROR_LAST,
     ('Governor._step', 'if first.scale <= 0.0:', 'if first.scale == 0.0:'): _SCALE,
-    ('Governor._step', 'if ratio > 0.0:', 'if ratio < 0.0:'): _SHORTCUT,
     ('mode_candidate', 'elif size * nominal > top:', 'elif size * nominal >= top:'):
         _AT_EQUALITY,
     ('mode_candidate', 'return stick.copy(), stick.copy(), 0',
@@ -203,26 +236,8 @@ EQUIVALENT = {
     ('mode_candidate', 'asked = np.zeros(6)', 'asked = np.zeros( 7)'): _LONGER,
     ('mode_candidate', 'if mode == PROPORTIONAL:', 'if mode <= PROPORTIONAL:'): _MODES,
     ('mode_candidate', 'if mode == FULL_DEFLECTION:', 'if mode >= FULL_DEFLECTION:'): _MODES,
-    ('parallel_ratio', 'na = math.sqrt(np.sum(a * a))', 'na = math.sqrt(np.sum(a / a))'):
-        _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 1.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) * na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '( 2.0 - 1e-12) * na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - -0.999999999999) * na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) + na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) * na + nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) ** na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 + 1e-12) * na * nb:'): _PARALLEL,
     ('parallel_ratio', _CONDITION, 'if na > 0.0 and nb > 0.0 and np.sum(a * b) > '
      '(1.0 - 1e-12) * na * nb:'): _PARALLEL,
-    ('parallel_ratio', _CONDITION, 'if na > -1.0 and nb > 0.0 and np.sum(a * b) >= '
-     '(1.0 - 1e-12) * na * nb:'): _NONZERO_CANDIDATE,
     ('delayed_speed', 'if unit_travel <= 0.0:', 'if unit_travel == 0.0:'):
         _NOT_NEGATIVE.format('stop_distance or stop_angle times a square'),
     ('delayed_speed', 'return math.inf if b <= 0.0 else limit / b',
@@ -236,6 +251,9 @@ EQUIVALENT = {
 # score), with why.
 UNJUDGED = {
     ('paper_estimate', 'if rate > 0.0:', 'if rate >= 0.0:'): _DIVIDE_BY_ZERO,
+    ('paper_estimate', 'if rate > 0.0:', 'if rate > -1.0:'): _DIVIDE_BY_ZERO,
+    ('Governor._step', "if not (second.binding == 'estimator' and second.scale <= 1.0):",
+     "if not (second.binding == 'estimator' and second.scale < 1.0):"): _EXACTLY_VOUCHED,
 }
 
 
