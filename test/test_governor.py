@@ -807,18 +807,19 @@ def test_an_internal_failure_gives_zero_with_the_reason(estimator):
 @BOTH
 def test_an_estimator_without_a_finite_speed_gives_zero(estimator):
     # Whatever goes wrong inside an estimator, a speed that is not finite or is negative is
-    # never published.
+    # never published; a zero without the estimator's reason gets one.
     from dataclasses import replace
 
     gov = srms_governor(mode='proportional', estimator=estimator)
-    for bad in (math.inf, math.nan, -1.0):
+    for bad in (math.inf, math.nan, -1.0, 0.0):
         if estimator == 'paper':
             gov._paper_scale = lambda *args, bad=bad: (bad, '')
         else:
             gov._braked_stop = lambda state, est, v, w, bad=bad: (replace(est, scale_limit=bad),
                                                                   '')
         out = gov.step(CONFIG_2, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
-        assert (out.level, out.reason) == (ERROR, f'{estimator} gave no finite speed ({bad!r})')
+        assert (out.level, out.reason) == (
+            ERROR, f'{estimator} gave no positive finite speed ({bad!r})')
         assert not out.twist.any()
 
 

@@ -242,10 +242,10 @@ class Governor:
         return ''
 
     def _no_finite_speed(self, scale_limit: float) -> str:
-        """Say that the estimator's scale is not a speed ('' when it is)."""
-        if scale_limit >= 0.0 and math.isfinite(scale_limit):
+        """Say that the estimator's scale is not a positive speed ('' when it is)."""
+        if scale_limit > 0.0 and math.isfinite(scale_limit):
             return ''
-        return f'{self.config.estimator} gave no finite speed ({scale_limit!r})'
+        return f'{self.config.estimator} gave no positive finite speed ({scale_limit!r})'
 
     def _paper_scale(self, s: kernels.PaperScalars) -> Tuple[float, str]:
         """Return the paper's allowed scale (delay and margin included), or why there is none."""
