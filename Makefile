@@ -24,8 +24,12 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation --no-deps \
 		--force-reinstall .
 	rm -rf build *.egg-info
-	# compile the numba kernels into the installed package's cache (-P: not the source tree)
-	$(PY) -P -m rms_rate_governor.core.warm
+	# compile the numba kernels into the installed package's cache (-P: not the source tree),
+	# which the executables use, and at once, on the other core, into the source tree's, which
+	# the tests' own imports use (pytest puts the checkout first on sys.path)
+	$(PY) -P -m rms_rate_governor.core.warm & installed=$$!; \
+		$(PY) -m rms_rate_governor.core.warm; tree=$$?; \
+		wait $$installed && test $$tree -eq 0
 	touch $(STAMP)
 
 demo: $(STAMP)
