@@ -145,6 +145,42 @@ def test_workers_that_differ_from_this_process_are_refused(cluster):
                 worker_check=os.getpid)
 
 
+def test_a_closing_workers_heartbeat_failure_is_dropped_and_a_running_ones_kept():
+    # the plugin the campaign's LocalCluster registers: the heartbeat failure that a worker's
+    # own close causes (status closing, its connections closed under a heartbeat) is dropped;
+    # the same failure while running (the scheduler lost), and any other record, are kept
+    import logging
+
+    from distributed.core import Status
+
+    from rms_rate_governor.sim.dask_quiet import QuietHeartbeatAtClose
+
+    log = logging.getLogger('distributed.worker')
+    before = list(log.filters)
+
+    class Worker:                                     # a weak reference is kept, as to one
+        status = Status.running
+    worker = Worker()
+    try:
+        QuietHeartbeatAtClose().setup(worker)
+        QuietHeartbeatAtClose().setup(worker)         # once per worker process
+        added = [f for f in log.filters if f not in before]
+        assert len(added) == 1
+
+        def kept(message):
+            return bool(added[0].filter(log.makeRecord(log.name, logging.ERROR, __file__, 0,
+                                                       message, (), None)))
+        heartbeat = 'Failed to communicate with scheduler during heartbeat.'
+        assert kept(heartbeat) and kept('Unexpected exception during heartbeat. Closing worker.')
+        for status in (Status.closing, Status.closing_gracefully, Status.closed):
+            worker.status = status
+            assert not kept(heartbeat) and kept('Stopping worker')
+    finally:
+        for f in log.filters[:]:
+            if f not in before:
+                log.removeFilter(f)
+
+
 def descendants(pid):
     try:
         return psutil.Process(pid).children(recursive=True)

@@ -200,6 +200,8 @@ def dask_client(jobs: int, scheduler: Optional[str]):
                 if main:
                     signal.signal(signal.SIGINT, previous)
             client = stack.enter_context(Client(cluster))
+            from .dask_quiet import QuietHeartbeatAtClose
+            client.register_plugin(QuietHeartbeatAtClose())
             engine = 'local Dask cluster'
         yield client, engine
 
