@@ -381,6 +381,12 @@ def test_with_springs_a_slower_output_is_vouched_for_itself():
     stopper = governor._stopper
     use, limit, _ = stopper.within(governor.config, CONFIG_2, jinv @ (0.8 * w_max * np.eye(6)[5]))
     assert use > 1.0 and limit == 'stop_time'
+
+    def refused(out):
+        # zero, saying that the slower stop overran stop_time
+        assert out.level == ERROR and not np.any(out.twist)
+        assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
+
     # the output at the allowed speed is what the search vouched: nothing is integrated again
     asked = []
     within = stopper.within
@@ -393,22 +399,17 @@ def test_with_springs_a_slower_output_is_vouched_for_itself():
     assert full.level != ERROR and full.twist[5] == pytest.approx(w_max, rel=1e-9)
     assert not asked
     # a command slower than the allowed speed is the same output as a cap's: zero, with why
-    slow = governor.step(CONFIG_2, 0.8 * w_max * np.eye(6)[5])
-    assert slow.level == ERROR and not np.any(slow.twist)
-    assert 'slower stop is not always shorter' in slow.reason and 'stop_time' in slow.reason
+    refused(governor.step(CONFIG_2, 0.8 * w_max * np.eye(6)[5]))
     capped = srms_governor(max_angular_speed=0.8 * w_max, **values)
-    out = capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
-    assert out.level == ERROR and not np.any(out.twist)
-    assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
+    refused(capped.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5]))
     # the same for a joint-rate limit that slows it to 0.8: a bound other than the estimator's
     # is never taken as vouched
     rates = np.asarray(governor.config.joint_rate_limits)
-    moving = np.abs(jinv @ np.eye(6)[5]) > 0.0
-    bound = np.min(rates[moving] / np.abs(jinv @ np.eye(6)[5])[moving])
+    per_yaw = np.abs(jinv @ np.eye(6)[5])
+    moving = per_yaw > 0.0
+    bound = np.min(rates[moving] / per_yaw[moving])
     limited = srms_governor(joint_rate_limits=list(rates * 0.8 * w_max / bound), **values)
-    out = limited.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])
-    assert out.level == ERROR and not np.any(out.twist)
-    assert 'slower stop is not always shorter' in out.reason and 'stop_time' in out.reason
+    refused(limited.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5]))
     # and a cap the stop keeps within is published
     fine = srms_governor(max_angular_speed=0.5 * w_max, **values)
     out = fine.step(CONFIG_2, 2.0 * w_max * np.eye(6)[5])

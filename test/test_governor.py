@@ -14,6 +14,8 @@ from rms_rate_governor.core.governor import ERROR, JointStateMonitor, OK, WARN
 
 
 UNIT_X = np.array([1.0, 0, 0, 0, 0, 0])
+# the properties every estimator must have
+BOTH = pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
 
 
 def srms_governor(**overrides):
@@ -31,6 +33,12 @@ def allowed_along(gov, q, twist):
     state = gov.arm.state(q)
     return gov.allowed(state, kernels.damped_pinv(state.jacobian, gov.config.singularity_damping),
                        np.asarray(twist, dtype=float))
+
+
+def inertia_by_parallel_axes(body, point, axis):
+    """Return a body's inertia about ``axis`` through ``point``, by parallel axes."""
+    r = body.com - point
+    return axis @ body.inertia @ axis + body.mass * (r @ r - (r @ axis) ** 2)
 
 
 def paper_by_hand(gov, q, twist):
@@ -67,10 +75,6 @@ def paper_by_hand(gov, q, twist):
         a, b, c = limit * (speed / top) ** 2, cfg.brake_delay * speed, -limit
         return (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
 
-    def about(body, point, axis):
-        r = body.com - point
-        return axis @ body.inertia @ axis + body.mass * (r @ r - (r @ axis) ** 2)
-
     v_max = w_max = math.nan
     bounds = []
     if nv > 0.0:
@@ -80,8 +84,10 @@ def paper_by_hand(gov, q, twist):
     if nw > 0.0:
         w_hat = w / nw
         t_max = -wrench[3:] @ w_hat
-        i_base = about(cfg.base, state.tip_in_base, state.rot_base_command @ w_hat)
-        i_payload = about(cfg.payload, np.zeros(3), state.rot_tool_command @ w_hat)
+        i_base = inertia_by_parallel_axes(cfg.base, state.tip_in_base,
+                                          state.rot_base_command @ w_hat)
+        i_payload = inertia_by_parallel_axes(cfg.payload, np.zeros(3),
+                                             state.rot_tool_command @ w_hat)
         w_max = ramp(t_max, cfg.stop_angle, i_base, i_payload)
         bounds.append((with_delay(nw, cfg.stop_angle, w_max), 'estimator'))
     bounds = [(cfg.speed_margin * min(bounds)[0], 'estimator')]
@@ -138,10 +144,15 @@ def test_clip_gives_the_hand_computed_speed_on_every_axis(q, overrides):
         assert paper_by_hand(gov, CONFIG_2, np.eye(6)[3])[1] == 'joint_rate'
 
 
-def _inertia_by_parallel_axes(body, point, axis):
-    # the body's inertia about the axis through point (as paper_by_hand)
-    r = body.com - point
-    return axis @ body.inertia @ axis + body.mass * (r @ r - (r @ axis) ** 2)
+_YAW = np.array([0, 0, 0, 0, 0, 1.0])
+
+
+def _yaw_as_by_hand(gov):
+    # 1 rad/s of yaw at configuration 1, clipped: the scale, binding and omega_max by hand
+    k, binding, _, w_max = paper_by_hand(gov, CONFIG_1, _YAW)
+    out = gov.step(CONFIG_1, _YAW)
+    assert out.binding == binding and out.scale == pytest.approx(k, rel=1e-9)
+    assert out.w_max == pytest.approx(w_max, rel=1e-9)
 
 
 def test_rotation_of_a_light_base_by_hand():
@@ -149,30 +160,22 @@ def test_rotation_of_a_light_base_by_hand():
     # its mass times the distance squared) sets the rotation speed: yaw at configuration 1 by
     # hand, with the base's inertia under 1 kg m^2 so that a term of it dropped or misplaced shows
     gov = srms_governor(mode='clip', base_mass=1e-3, base_inertia=[1e-3, 0, 0, 1e-3, 0, 1e-3])
-    yaw = np.array([0, 0, 0, 0, 0, 1.0])
     state = gov.arm.state(CONFIG_1)
-    i_base = _inertia_by_parallel_axes(gov.config.base, state.tip_in_base,
-                                       state.rot_base_command @ yaw[3:])
+    i_base = inertia_by_parallel_axes(gov.config.base, state.tip_in_base,
+                                      state.rot_base_command @ _YAW[3:])
     assert 0.0 < i_base < 1.0
-    k, binding, _, w_max = paper_by_hand(gov, CONFIG_1, yaw)
-    out = gov.step(CONFIG_1, yaw)
-    assert out.binding == binding and out.scale == pytest.approx(k, rel=1e-9)
-    assert out.w_max == pytest.approx(w_max, rel=1e-9)
+    _yaw_as_by_hand(gov)
 
 
 def test_rotation_of_a_light_payload_by_hand():
     # the same for the payload: a gram at the tool's origin with 1e-3 kg m^2 about every axis
     gov = srms_governor(mode='clip', payload_mass=1e-3, payload_com=[0.0, 0.0, 0.0],
                         payload_inertia=[1e-3, 0, 0, 1e-3, 0, 1e-3])
-    yaw = np.array([0, 0, 0, 0, 0, 1.0])
     state = gov.arm.state(CONFIG_1)
-    i_payload = _inertia_by_parallel_axes(gov.config.payload, np.zeros(3),
-                                          state.rot_tool_command @ yaw[3:])
+    i_payload = inertia_by_parallel_axes(gov.config.payload, np.zeros(3),
+                                         state.rot_tool_command @ _YAW[3:])
     assert i_payload == pytest.approx(1e-3, rel=1e-12)
-    k, binding, _, w_max = paper_by_hand(gov, CONFIG_1, yaw)
-    out = gov.step(CONFIG_1, yaw)
-    assert out.binding == binding and out.scale == pytest.approx(k, rel=1e-9)
-    assert out.w_max == pytest.approx(w_max, rel=1e-9)
+    _yaw_as_by_hand(gov)
 
 
 def test_brake_delay_and_margin_by_hand():
@@ -262,7 +265,7 @@ def test_proportional_sticks_of_different_deflections_by_hand():
     assert (out.level, out.reason) == (OK, 'within limits')
 
 
-@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
+@BOTH
 def test_an_output_along_the_stick_is_not_asked_again(estimator):
     # proportional, one part deflected: the output is a multiple of the stick's direction, so
     # the allowed multiple along it follows from the first answer by its length; asking again
@@ -473,7 +476,7 @@ def test_clip_worked_example():
     assert at_cap.scale == 1.0 and (at_cap.level, at_cap.reason) == (OK, 'within limits')
 
 
-@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
+@BOTH
 @pytest.mark.parametrize('mode', ['proportional', 'full_deflection', 'clip'])
 def test_output_keeps_direction_and_never_exceeds_the_safe_speed(mode, estimator):
     gov = srms_governor(mode=mode, estimator=estimator)
@@ -545,9 +548,6 @@ def test_caps_bound_the_output():
                                                     'joint_rate')
     rates = np.abs(np.linalg.solve(gov.arm.state(CONFIG_2).jacobian, out.twist))
     assert np.max(rates / gov.config.joint_rate_limits) == pytest.approx(1.0, rel=1e-9)
-
-
-BOTH = pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
 
 
 @BOTH
@@ -782,7 +782,7 @@ def test_redundant_and_deficient_arms_use_the_damped_least_squares_solution():
     assert out.level == ERROR and 'not reachable' in out.reason
 
 
-@pytest.mark.parametrize('estimator', ['paper', 'braked_stop'])
+@BOTH
 @pytest.mark.parametrize('mode', ['clip', 'proportional'])
 def test_a_command_too_small_to_have_a_direction_is_no_motion(mode, estimator):
     # its square underflows to zero: no direction, so nothing to govern (and no division by 0)
