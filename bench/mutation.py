@@ -287,6 +287,12 @@ def law_lines(path, names):
     return lines
 
 
+def law_lines_by_module():
+    """Return :func:`law_lines` of each module of :data:`LAW`, by its absolute path."""
+    return {os.path.join(REPO, p): law_lines(os.path.join(REPO, p), names)
+            for p, names in LAW.items()}
+
+
 def test_command(python):
     """Return the command that tests one mutant (cosmic-ray splits it as a shell would)."""
     return shlex.join([python, '-m', 'pytest', '-x', '-q', '-p', 'no:cacheprovider',
@@ -312,8 +318,7 @@ def skip_outside_the_law(session):
     from cosmic_ray.work_db import use_db, WorkDB
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
-    lines = {os.path.join(REPO, p): law_lines(os.path.join(REPO, p), names)
-             for p, names in LAW.items()}
+    lines = law_lines_by_module()
     excluded = re.compile('|'.join(EXCLUDED_OPERATORS))
     kept = 0
     with use_db(session, WorkDB.Mode.open) as db:
@@ -335,8 +340,7 @@ def summary(session):
     from cosmic_ray.work_db import use_db, WorkDB
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
-    lines = {os.path.join(REPO, p): law_lines(os.path.join(REPO, p), names)
-             for p, names in LAW.items()}
+    lines = law_lines_by_module()
     counts = {'mutants': 0, 'killed': 0, 'survived': 0, 'incompetent': 0, 'equivalent': 0,
               'unjudged': 0}
     survivors = []
