@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS := $(VENV)/.deps-installed
 STAMP := $(VENV)/.installed
-SOURCES := $(wildcard rms_rate_governor/*.py rms_rate_governor/*/*.py config/*.yaml urdf/*.urdf launch/*.py test/bags/*/* test/bags/*/*/*)
+SOURCES := $(wildcard rms_rate_governor/*.py rms_rate_governor/*/*.py config/*.yaml urdf/*.urdf security/*.xml launch/*.py test/bags/*/* test/bags/*/*/*)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: venv demo test bench soak lint clean mutation

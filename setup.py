@@ -15,6 +15,7 @@ setup(
         (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
         (os.path.join('share', package_name, 'urdf'), glob('urdf/*.urdf')),
+        (os.path.join('share', package_name, 'security'), glob('security/*.xml')),
         (os.path.join('share', package_name, 'bags', 'srms_32k_session'),
          glob('test/bags/srms_32k_session/*')),
         (os.path.join('share', package_name, 'bags', 'faults'), glob('test/bags/faults/*')),

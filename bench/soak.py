@@ -303,7 +303,9 @@ def main(argv=None) -> int:
     # on a busy machine (keep-last 10 would drop those it has not acknowledged yet)
     argv = [e2e._executable('rate_governor'), '--ros-args', '--params-file',
             os.path.join(e2e.REPO, 'config', 'srms_32k.yaml'), '-p', 'stamped:=true', '-p',
-            'qos_overrides./rate_governor/cmd_out.publisher.depth:=1000']
+            'qos_overrides./rate_governor/cmd_out.publisher.depth:=1000',
+            # the soak changes the brakes while it runs
+            '-p', 'tuning:=open']
     for param in args.param:
         argv += ['-p', param]
     log = open(os.path.join(tmp, 'governor.log'), 'w')

@@ -3,7 +3,8 @@ Launch the rate governor with a parameter file; it publishes its URDF as robot_d
 
 Arguments: ``config`` (default: the bundled SRMS 32K file), ``overlay`` (params files applied
 after it, comma-separated: a fitted ``brakes.yaml``), ``mode`` (empty: the file's),
-``namespace``, ``use_sim_time``, ``urdf`` (empty: the bundled SRMS URDF), ``stamped``.
+``namespace``, ``use_sim_time``, ``urdf`` (empty: the bundled SRMS URDF), ``stamped``,
+``tuning`` (empty: the file's, else locked; ``open`` lets safety parameters change at run time).
 """
 
 import os
@@ -24,7 +25,8 @@ def governor_node(context, **extra):
     overrides = governor_overrides(LaunchConfiguration('mode').perform(context),
                                    LaunchConfiguration('use_sim_time').perform(context),
                                    LaunchConfiguration('urdf').perform(context),
-                                   LaunchConfiguration('stamped').perform(context))
+                                   LaunchConfiguration('stamped').perform(context),
+                                   LaunchConfiguration('tuning').perform(context))
     return Node(package='rms_rate_governor', executable='rate_governor', name='rate_governor',
                 namespace=LaunchConfiguration('namespace').perform(context), output='screen',
                 parameters=files + [overrides], **extra)
@@ -50,6 +52,9 @@ def declare_arguments():
         DeclareLaunchArgument('stamped', default_value='',
                               description='TwistStamped in and out: true | false; empty: the '
                                           "config file's"),
+        DeclareLaunchArgument('tuning', default_value='',
+                              description='locked | open (safety parameters can change at run '
+                                          "time); empty: the config file's, else locked"),
     ]
 
 

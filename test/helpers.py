@@ -1,5 +1,7 @@
 """Test helpers: the bundled SRMS governor, inline URDFs and a ROS probe node."""
 
+import hashlib
+import json
 import math
 import os
 import subprocess
@@ -9,8 +11,10 @@ import numpy as np
 
 # the installed executable next to this Python, or on PATH
 from rms_rate_governor.core.governor import build_governor
-from rms_rate_governor.core.params import build_config, load_yaml_parameters, without_zones
+from rms_rate_governor.core.params import build_config, load_yaml_parameters, PARAMETERS, \
+    without_zones
 from rms_rate_governor.tools.demo import executable as venv_executable  # noqa: F401
+import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG_32K = os.path.join(REPO, 'config', 'srms_32k.yaml')
@@ -98,3 +102,56 @@ def stop_process(proc, timeout=10.0):
             proc.kill()
             proc.wait()
     return proc.returncode
+
+
+def checksum_by_hand(path, urdf_path=None):
+    """Return the digest from the params file alone, serialised here (not by the package)."""
+    with open(path, encoding='utf-8') as stream:
+        given = yaml.safe_load(stream)['rate_governor']['ros__parameters']
+    values = {spec.name: spec.default for spec in PARAMETERS}
+    values.update(given)
+    kinds = {spec.name: spec.kind for spec in PARAMETERS}
+    skipped = {'stamped', 'publish_robot_description', 'diagnostic_period', 'urdf_file',
+               'robot_description', 'tuning', 'expected_safety_checksum'}
+    lines = []
+    for name in sorted(kinds):
+        if name in skipped:
+            continue
+        kind, value = kinds[name], values[name]
+        if kind == 'double':
+            text = '%.17g' % float(value)
+        elif kind == 'double_array':
+            text = '[' + ','.join('%.17g' % float(v) for v in value) + ']'
+        elif kind == 'bool':
+            text = 'true' if value else 'false'
+        elif kind == 'string':
+            text = json.dumps(value)
+        else:
+            text = json.dumps(list(value))
+        lines.append(f'{name}\t{kind}\t{text}')
+    with open(urdf_path or os.path.join(REPO, 'urdf', 'srms.urdf'), 'rb') as stream:
+        lines.append('urdf\tsha256\t' + hashlib.sha256(stream.read()).hexdigest())
+    return hashlib.sha256(('\n'.join(lines) + '\n').encode()).hexdigest()[:8]
+
+
+def changed_value(name, value):
+    """Return a different valid value of a parameter of the 32K config."""
+    spec = next(s for s in PARAMETERS if s.name == name)
+    if spec.kind == 'bool':
+        return not value
+    if spec.kind == 'string':
+        if spec.choices:
+            return next(c for c in spec.choices if c != value)
+        return {'locked_joint': 'elbow_pitch'}.get(name, value + '_other')
+    if spec.kind == 'string_array':
+        return list(value) + ['extra'] if name == 'keepout_names' else list(value[::-1])
+    if spec.kind == 'double':
+        bumped = value * 1.001 if value else 0.001
+        return bumped if spec.upper is None or bumped <= spec.upper else value * 0.999
+    arr = np.array(value, dtype=float).ravel()
+    if arr.size == 0:
+        return [1.0, 2.0, 3.0, 2.0, 3.0, 4.0]
+    if name == 'keepout_boxes':
+        return (arr + 0.01).tolist()
+    bumped = arr * 1.001 + (0.001 if not np.any(arr) else 0.0)
+    return bumped.tolist()

@@ -14,9 +14,9 @@ LAUNCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))
 def test_governor_overrides():
     assert launch_support.governor_overrides('', 'false', '') == {
         'use_sim_time': False, 'publish_robot_description': True}
-    assert launch_support.governor_overrides('clip', 'True', '/x.urdf', 'true') == {
+    assert launch_support.governor_overrides('clip', 'True', '/x.urdf', 'true', 'open') == {
         'use_sim_time': True, 'publish_robot_description': True, 'mode': 'clip',
-        'urdf_file': '/x.urdf', 'stamped': True}
+        'urdf_file': '/x.urdf', 'stamped': True, 'tuning': 'open'}
 
 
 def test_parameter_files_put_the_overlays_after_the_config(tmp_path):
@@ -43,7 +43,8 @@ def test_replay_arguments_feed_and_record_the_governor(namespace, prefix):
     assert parsed.record == 'out'
     assert parsed.topics == [f'{prefix}/joint_states', f'{prefix}/rate_governor/cmd_in',
                              f'{prefix}/rate_governor/cmd_out',
-                             f'{prefix}/rate_governor/max_safe_twist', '/diagnostics']
+                             f'{prefix}/rate_governor/max_safe_twist', '/diagnostics',
+                             f'{prefix}/rate_governor/safety_config']
     assert build_parser().parse_args(
         launch_support.replay_arguments('bag', '', '1.0')).record is None
 

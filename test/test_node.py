@@ -72,7 +72,7 @@ def test_invalid_override_refuses_to_start(context):
 
 
 def test_set_parameters_accepted_and_rejected(context):
-    node = make_node(context)
+    node = make_node(context, tuning='open')
     try:
         before = node.config
         result = node.set_parameters([Parameter('brake_torques', value=[0.0] * 6)])[0]
@@ -144,7 +144,7 @@ def test_diagnostics_name_the_parameter_set_that_bound_the_speed(context):
 
 def test_commands_are_governed_and_changes_take_effect_on_the_next(context):
     # the paper's estimator, whose safe speed goes with the square root of the stop distance
-    node = make_node(context, mode='proportional', estimator='paper')
+    node = make_node(context, mode='proportional', estimator='paper', tuning='open')
     probe = Probe(context)
     probe.executor.add_node(node)
     try:
@@ -463,7 +463,7 @@ def test_the_motion_monitor_reports_a_motion_that_overshoots(context):
 def test_keepout_zones_change_at_run_time_and_are_validated(context):
     from rclpy.parameter import Parameter as P
 
-    node = make_node(context)
+    node = make_node(context, tuning='open')
     try:
         plane = P('keepout_half_spaces', P.Type.DOUBLE_ARRAY, [0.0, 0.0, 7.874, 0.0, 0.0, 1.0])
         assert node.set_parameters([plane])[0].successful

@@ -11,8 +11,8 @@ import re
 import subprocess
 import time
 
-from helpers import CONFIG_32K, REPO, srms_governor, start_process, stop_process, \
-    venv_executable
+from helpers import checksum_by_hand, CONFIG_32K, REPO, srms_governor, start_process, \
+    stop_process, venv_executable
 import numpy as np
 import pytest
 import rclpy
@@ -22,9 +22,11 @@ from rclpy.parameter_client import AsyncParameterClient
 from replay_checks import change_effect, diagnostics_stamped, diagnostics_values, matches, \
     mode_law_violations, pairs, recomputed_safe
 from rms_rate_governor.bags import generate as bag_gen
-from rms_rate_governor.bags.report import analyse, command_pairs, load
-from rms_rate_governor.core.governor import build_governor
+from rms_rate_governor.bags.report import analyse, command_pairs, config_checksum, load
+from rms_rate_governor.bags.report import main as report_main
+from rms_rate_governor.core.governor import build_governor, urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
+from rms_rate_governor.core.safety import safety_checksum
 from rms_rate_governor.ros.launch_support import replay_arguments
 from rosgraph_msgs.msg import Clock
 
@@ -134,7 +136,7 @@ def change_brakes_at(bag_time):
 def session_full(tmp_path_factory):
     hook = change_brakes_at(CHANGE_AT)
     data, log = run(SESSION, str(tmp_path_factory.mktemp('rec') / 'session_full'), 2.0,
-                    during=hook)
+                    params=('tuning:=open',), during=hook)
     return data, analyse(data), hook.changed_at
 
 
@@ -182,6 +184,24 @@ def test_parameter_change_mid_run_takes_effect(session_full):
         changed_at, bag_gen.T0_NS)
     assert not wrong, wrong[:3]
     assert early > 200 and late > 200
+
+
+def test_the_bag_records_which_limits_governed_each_command(session_full, tmp_path):
+    # ~/safety_config, latched: the configuration at the start, written at the bag's first
+    # instant although published before the recording began, and the one after the change
+    data, _, changed_at = session_full
+    configs = data['safety_config']
+    stronger = load_yaml_parameters(CONFIG_32K)
+    stronger['brake_torques'] = [4.0 * b for b in BRAKES]
+    cfg = build_config(stronger)
+    assert [c[1] for c in configs] == [checksum_by_hand(CONFIG_32K),
+                                       safety_checksum(cfg, urdf_text(cfg))]
+    assert configs[0][0] == 0.0 and abs(configs[1][0] - changed_at) < 0.5
+    # each message is a params file with its own digest
+    for k, (_, checksum, text) in enumerate(configs):
+        (tmp_path / f'{k}.yaml').write_text(text)
+        assert config_checksum(str(tmp_path / f'{k}.yaml')) == checksum
+    assert report_main([data['path'], '--config', CONFIG_32K]) == 0
 
 
 @pytest.fixture(scope='module')

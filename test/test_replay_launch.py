@@ -67,7 +67,9 @@ def generate_test_description(bag_name):
     replay = IncludeLaunchDescription(
         PythonLaunchDescriptionSource(os.path.join(share, 'launch', 'replay.launch.py')),
         launch_arguments={'bag': os.path.join(share, 'bags', bag_name), 'output': output,
-                          'rate': RATE, 'config': config_of(bag_name)}.items())
+                          'rate': RATE, 'config': config_of(bag_name),
+                          # the 32K session changes the brakes mid-run
+                          'tuning': 'open' if bag_name == 'srms_32k_session' else ''}.items())
     return LaunchDescription([replay, launch_testing.actions.ReadyToTest()]), {
         'output': output}
 

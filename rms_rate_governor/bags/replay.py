@@ -27,13 +27,17 @@ from typing import Dict, List, Optional, Sequence
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .rosbag import bag_topics, BagWriter, qos as bag_qos, read_bag
 
 _PLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 _RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# a latched topic (~/safety_config, robot_description) is recorded as ros2 bag record does:
+# transient local, so the message published before the recording started reaches it too
+_LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def message_class(msgtype: str):
@@ -95,6 +99,10 @@ class Recorder(Node):
     """
     Subscribes raw to the recorded topics and writes what arrives, at bag time.
 
+    What arrives before the bag clock starts is not recorded, but for a latched topic's: that
+    is the state in force when the recording began (the governor's ~/safety_config), written
+    at the bag's first instant.
+
     :param writer: the output bag
     :param clock: the bag clock (messages before the start are not recorded)
     """
@@ -106,17 +114,22 @@ class Recorder(Node):
         self.lock = threading.Lock()
         self.counts: Dict[str, int] = {}
         self.subs = []
+        self.latched = set()
 
-    def record(self, topic: str, msgtype: str) -> None:
-        """Start recording ``topic`` of type ``msgtype``."""
+    def record(self, topic: str, msgtype: str, latched: bool = False) -> None:
+        """Start recording ``topic`` of type ``msgtype`` (transient local when ``latched``)."""
         self.counts[topic] = 0
+        if latched:
+            self.latched.add(topic)
         self.subs.append(self.create_subscription(
             message_class(msgtype), topic,
-            lambda data, t=topic, m=msgtype: self._on_message(t, m, data), _RECORD_QOS,
-            raw=True))
+            lambda data, t=topic, m=msgtype: self._on_message(t, m, data),
+            _LATCHED_QOS if latched else _RECORD_QOS, raw=True))
 
     def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
         stamp = self.clock.now_ns()
+        if stamp is None and topic in self.latched:
+            stamp = self.clock.first_ns
         if stamp is None:
             return
         with self.lock:
@@ -156,10 +169,14 @@ def replay(bag: str, rate: float = 1.0, clock: bool = True, clock_hz: float = 10
         deadline = time.monotonic() + wait_timeout
         if record:
             types = _wait_for_types(player, topics, deadline)
-            writer = BagWriter(record, {t: bag_qos() for t in topics})
+            latched = {t for t in topics if any(
+                info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                for info in player.get_publishers_info_by_topic(t))}
+            writer = BagWriter(record, {t: bag_qos(transient_local=t in latched)
+                                        for t in topics})
             recorder = Recorder(writer, bag_clock)
             for topic in topics:
-                recorder.record(topic, types[topic])
+                recorder.record(topic, types[topic], topic in latched)
             executor.add_node(recorder)
             spin_thread = threading.Thread(target=_spin, args=(executor, stop), daemon=True)
             spin_thread.start()

@@ -8,7 +8,9 @@ moment, the time at the limit and the time from each joint-state dropout to the 
 output. With ``--config`` naming the governor's parameter file, and keep-out zones in it, it
 also computes from the recorded joint states the clearance of the tool origin and the payload
 box's corners from each zone over time, and its closest approach. It can also write a PNG plot
-(with the clearance over time when there is one).
+(with the clearance over time when there is one). When the bag has the governor's latched
+``.../safety_config``, the report lists the safety checksums in force and from when, and with
+``--config`` the params file's own checksum beside them.
 
 Layer: bags (rosbag2 tools; uses the core).
 """
@@ -26,6 +28,7 @@ from .session import AXIS_NAMES
 from ..core.braked_stop import FloatingChain
 from ..core.governor import build_governor, urdf_text
 from ..core.params import build_config, load_yaml_parameters, ParameterError
+from ..core.safety import safety_checksum
 from ..core.scene import box_points, zone_distances
 
 # An output more than this much faster than its safe speed counts as above it.
@@ -50,7 +53,8 @@ def load(bag: str) -> Dict[str, object]:
 
     Returns ``start_ns``, ``joints`` (t, names, positions, stamp), and for ``cmd_in``,
     ``cmd_out`` and ``max_safe`` a time array and an N x 6 array, ``max_safe_stamp`` (the
-    governor's clock at each output), and ``diagnostics`` (t, level, message).
+    governor's clock at each output), ``diagnostics`` (t, level, message) and
+    ``safety_config`` (t, checksum, YAML).
     """
     messages = list(read_bag(bag))
     if not messages:
@@ -59,7 +63,8 @@ def load(bag: str) -> Dict[str, object]:
     topics = sorted({m.topic for m in messages})
     names = {'cmd_in': _find(topics, 'cmd_in'), 'cmd_out': _find(topics, 'cmd_out'),
              'max_safe': _find(topics, 'max_safe_twist'),
-             'joints': _find(topics, 'joint_states'), 'diagnostics': _find(topics, 'diagnostics')}
+             'joints': _find(topics, 'joint_states'), 'diagnostics': _find(topics, 'diagnostics'),
+             'safety_config': _find(topics, 'safety_config')}
     if not names['cmd_out'] or not names['max_safe']:
         raise ValueError(f'{bag} lacks cmd_out or max_safe_twist (topics: {topics})')
     series: Dict[str, list] = {k: [] for k in names}
@@ -76,11 +81,14 @@ def load(bag: str) -> Dict[str, object]:
             for status in obj.status:
                 if status.name.startswith('rate_governor'):
                     series[kind].append((t, int(status.level), status.message))
+        elif kind == 'safety_config':
+            series[kind].append((t, _checksum_of(obj.data), obj.data))
         else:
             stamp = _stamp_ns(obj.header.stamp) if hasattr(obj, 'header') else -1
             series[kind].append((t, _twist(obj), stamp))
     out: Dict[str, object] = {'start_ns': start, 'topics': names,
-                              'joints': series['joints'], 'diagnostics': series['diagnostics']}
+                              'joints': series['joints'], 'diagnostics': series['diagnostics'],
+                              'safety_config': series['safety_config']}
     for kind in ('cmd_in', 'cmd_out', 'max_safe'):
         rows = series[kind]
         out[kind + '_t'] = np.array([r[0] for r in rows])
@@ -88,6 +96,24 @@ def load(bag: str) -> Dict[str, object]:
         out[kind + '_stamp_ns'] = np.array([r[2] for r in rows], dtype=np.int64)
     out['max_safe_stamp'] = (out['max_safe_stamp_ns'] - start) * 1e-9
     return out
+
+
+def _checksum_of(text: str) -> str:
+    """Return the checksum a ~/safety_config message states (its expected_safety_checksum)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(text) or {}
+        section = next(iter(doc.values()))['ros__parameters']
+        return str(section['expected_safety_checksum'])
+    except (yaml.YAMLError, AttributeError, StopIteration, KeyError, TypeError):
+        return '?'
+
+
+def config_checksum(config_path: str) -> str:
+    """Return the safety checksum of a params file (with the URDF it names)."""
+    cfg = build_config(load_yaml_parameters(config_path))
+    return safety_checksum(cfg, urdf_text(cfg))
 
 
 def _stamp_ns(stamp) -> int:
@@ -190,6 +216,9 @@ def analyse(data: Dict[str, object], joint_state_timeout: float = 0.5) -> Dict[s
         'dropouts': dropouts,
         'dropout_to_zero_s': [d['to_zero_s'] for d in dropouts],
         'diagnostics_levels': levels,
+        # the safety configurations in force, from when (the bag's ~/safety_config)
+        'safety_config': [{'at_s': float(t), 'safety_checksum': checksum}
+                          for t, checksum, _ in data.get('safety_config', [])],
         'axes': axes,
     }
 
@@ -314,6 +343,11 @@ def format_report(report: Dict[str, object]) -> str:
                  for d in report['dropouts']) or 'none'),
              'diagnostics: ' + ', '.join(f'{k} {v}' for k, v in
                                          report['diagnostics_levels'].items()),
+             'safety configuration: ' + (', '.join(
+                 f'{c["safety_checksum"]} from {c["at_s"]:.2f} s'
+                 for c in report['safety_config']) or 'not recorded') + (
+                 f' (the params file\'s: {report["config_safety_checksum"]})'
+                 if 'config_safety_checksum' in report else ''),
              *[f'closest approach to {name}: {c["closest_m"]:.4f} m at {c["at_s"]:.2f} s '
                f'(margin {report["clearance_margin_m"]:g} m)'
                for name, c in report.get('clearance', {}).items()],
@@ -341,10 +375,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         data = load(args.bag)
         clear = clearance(data, args.config) if args.config else None
+        checksum = config_checksum(args.config) if args.config else None
     except (ValueError, FileNotFoundError, ParameterError) as err:
         print(f'rms_bag_report: {err}', file=sys.stderr)
         return 2
     report = analyse(data, args.joint_state_timeout)
+    if checksum:
+        report['config_safety_checksum'] = checksum
     if clear:
         report['clearance_margin_m'] = clear['margin']
         report['clearance'] = clear['closest']

@@ -11,6 +11,7 @@ Layer: core (numpy, numba, pinocchio; no ROS).
 
 from dataclasses import dataclass
 import math
+import re
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -20,6 +21,7 @@ from .mass import MassProperties, MassPropertiesError
 MODES = ('proportional', 'full_deflection', 'clip')
 ESTIMATORS = ('braked_stop', 'paper')
 REDUNDANCY = ('min_norm', 'weighted', 'locked')
+TUNING = ('locked', 'open')
 
 SRMS_JOINTS = ('shoulder_yaw', 'shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_yaw',
                'wrist_roll')
@@ -232,11 +234,25 @@ PARAMETERS: Tuple[ParamSpec, ...] = (
     ParamSpec('direction_tolerance', 'double', 0.01, '', 'Largest relative residual '
               '|J qdot - xi| / |xi| at which a direction counts as reachable; beyond it the '
               'output is zero.', lower=1e-9, upper=0.5),
+    ParamSpec('single_source', 'bool', True, '', 'Give zero while ~/cmd_in has more than one '
+              'publisher (merge operators upstream, e.g. with twist_mux).'),
+    ParamSpec('tuning', 'string', 'locked', '', 'locked: no safety parameter (every one '
+              'but stamped, publish_robot_description, diagnostic_period and the URDF source) '
+              'can be changed at run time; open: they can, and each change is logged at WARN '
+              'and published on ~/safety_config (docs/security.md).', read_only=True,
+              choices=TUNING),
+    ParamSpec('expected_safety_checksum', 'string', '', '', 'When set (8 hex digits), the '
+              'node refuses to start unless its safety checksum is this one.', read_only=True),
     ParamSpec('diagnostic_period', 'double', 0.5, 's', 'Period of /diagnostics (a change of '
               'level is published at once).', lower=0.01, upper=60.0),
 )
 
 SPECS: Dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
+# The parameters that change neither the allowed speed nor when the output is zero; every other
+# one is a safety parameter: in the safety checksum (safety.py), refused at run time with
+# tuning locked.
+NOT_SAFETY = ('stamped', 'publish_robot_description', 'diagnostic_period', 'urdf_file',
+              'robot_description', 'tuning', 'expected_safety_checksum')
 
 
 class ParameterError(ValueError):
@@ -307,6 +323,9 @@ class GovernorConfig:
     joint_weights: np.ndarray
     locked_joint: str
     direction_tolerance: float
+    single_source: bool
+    tuning: str
+    expected_safety_checksum: str
     diagnostic_period: float
     base: MassProperties
     payload: MassProperties
@@ -501,6 +520,10 @@ def build_config(values: Mapping[str, Any]) -> GovernorConfig:
     if not np.any(checked['brake_torques'] > 0.0):
         raise ParameterError('brake_torques are all zero: no joint can stop the payload')
     _check_zones(checked)
+    expected = checked['expected_safety_checksum']
+    if expected and re.fullmatch('[0-9a-f]{8}', expected) is None:
+        raise ParameterError(f'expected_safety_checksum must be 8 lower-case hex digits (as '
+                             f'rms_rate_limit --json prints it) or empty, got {expected!r}')
     for body in ('base', 'payload'):
         if checked[f'{body}_com'].shape != (3,):
             raise ParameterError(f'{body}_com needs 3 values [m], got '
@@ -567,23 +590,29 @@ Generated from the contract in `rms_rate_governor/core/params.py` by
 `.venv/bin/python -m rms_rate_governor.core.params > docs/parameters.md`; `test_params.py`
 checks that this page and the README's short table are what the contract gives.
 
-SI units and radians. Read-only parameters are structural and set at start-up. The others change
-at run time with `ros2 param set`, or atomically with `set_parameters_atomically`. A change is
-validated as a whole (lengths against `joint_names`, brakes that are not all zero, mass
-properties that a rigid body can have, ranges) and takes effect on the next command; a change
-that fails is rejected with its reason and the previous values stay in force. Config files hold
-the parameters under `rate_governor: ros__parameters:`; `config/srms_32k.yaml`,
-`srms_100k.yaml` and `srms_250k.yaml` are the paper's three payloads. Per-joint arrays are in
+SI units and radians. Read-only parameters are structural and set at start-up. The others are
+safety parameters, but `diagnostic_period`: with `tuning: open` they change at run time with
+`ros2 param set`, or atomically with `set_parameters_atomically`, and each change is logged at
+WARN and published on `~/safety_config`; with `tuning: locked`, the default, every one of them
+is refused at run time (docs/security.md). A change is validated as a whole (lengths against
+`joint_names`, brakes that are not all zero, mass properties that a rigid body can have,
+ranges) and takes effect on the next command; a change that fails is rejected with its reason
+and the previous values stay in force. Config files hold the parameters under
+`rate_governor: ros__parameters:`; `config/srms_32k.yaml`, `srms_100k.yaml` and
+`srms_250k.yaml` are the paper's three payloads. Per-joint arrays are in
 `joint_names` order; the tolerances, `joint_stiffness`, `joint_rotor_inertia`,
 `joint_damping` and `joint_weights` take one value for every joint or one per joint.
 
 The safety checksum (`rms_rate_limit --config FILE ... --json`: `safety_checksum`) is the first 8
 hex digits of the SHA-256 of every parameter below but `stamped`, `publish_robot_description`,
-`diagnostic_period`, `urdf_file` and `robot_description` (which change neither the allowed speed
-nor when the output is zero; the URDF's content is covered instead of where it comes from),
-one line each, sorted by name, `name`, type and value (doubles as `%.17g`), and of the URDF's
-SHA-256 (`rms_rate_governor/core/safety.py`). The same params file gives the same digest on any
-machine.
+`diagnostic_period`, `urdf_file`, `robot_description`, `tuning` and `expected_safety_checksum`
+(which change neither the allowed speed nor when the output is zero; the URDF's content is
+covered instead of where it comes from), one line each, sorted by name, `name`, type and value
+(doubles as `%.17g`), and of the URDF's SHA-256 (`rms_rate_governor/core/safety.py`). The same
+params file gives the same digest on any machine. The node logs it at start and on every change
+and publishes it on /diagnostics (`safety_checksum`); given on the command line,
+`expected_safety_checksum` is quoted (`-p "expected_safety_checksum:='01234567'"`), since a
+digest of digits alone would be read as an integer.
 
 """
 
@@ -606,8 +635,10 @@ def markdown_table(specs: Sequence[ParamSpec] = PARAMETERS) -> str:
         desc = spec.description + (f' Frame: {spec.frame}.' if spec.frame else '')
         # a choice list's bars would split the cell
         valid = spec.range_text().replace('|', r'\|')
+        when = 'read-only' if spec.read_only else (
+            'yes' if spec.name in NOT_SAFETY else 'tuning: open')
         rows.append(f'| `{spec.name}` | {spec.kind} | {default} | {spec.unit} | {valid} | '
-                    f'{"read-only" if spec.read_only else "yes"} | {desc} |')
+                    f'{when} | {desc} |')
     return '\n'.join(rows) + '\n'
 
 

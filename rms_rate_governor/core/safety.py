@@ -11,8 +11,15 @@ records the parameters give the same digest for the same configuration, on any m
 
 Covered: every parameter of the contract but :data:`NOT_COVERED`, which change neither the
 allowed speed nor when the output is zero: the message type (``stamped``), whether the URDF is
-republished, the diagnostics' period, and where the URDF comes from (``urdf_file``,
-``robot_description``: its content is covered instead, so a copy elsewhere is the same).
+republished, the diagnostics' period, where the URDF comes from (``urdf_file``,
+``robot_description``: its content is covered instead, so a copy elsewhere is the same), who may
+change the rest (``tuning``) and the digest a node is told to expect
+(``expected_safety_checksum``, which cannot be part of what it digests). The covered parameters
+are the safety parameters: ``tuning: locked`` refuses each of them at run time.
+
+:func:`safety_yaml` is the record of a configuration: a ROS params file of the safety
+parameters whose ``expected_safety_checksum`` is their digest, so that starting a node from it
+gives that configuration or no node.
 
 Layer: core (numpy, numba, pinocchio; no ROS).
 """
@@ -22,11 +29,11 @@ import json
 from typing import Any, List
 
 import numpy as np
+import yaml
 
-from .params import GovernorConfig, PARAMETERS
+from .params import GovernorConfig, NOT_SAFETY, PARAMETERS
 
-NOT_COVERED = ('stamped', 'publish_robot_description', 'diagnostic_period', 'urdf_file',
-               'robot_description')
+NOT_COVERED = NOT_SAFETY
 COVERED = tuple(sorted(spec.name for spec in PARAMETERS if spec.name not in NOT_COVERED))
 
 
@@ -56,3 +63,50 @@ def canonical_text(config: GovernorConfig, urdf: str) -> str:
 def safety_checksum(config: GovernorConfig, urdf: str) -> str:
     """Return the first 8 hex digits of the SHA-256 of :func:`canonical_text`."""
     return hashlib.sha256(canonical_text(config, urdf).encode('utf-8')).hexdigest()[:8]
+
+
+def plain(value: Any) -> Any:
+    """Return a parameter value as plain Python: lists for arrays and tuples, floats as given."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+def value_text(value: Any) -> str:
+    """Return a parameter value for a log line: JSON, whose floats give the double back."""
+    return json.dumps(plain(value))
+
+
+def safety_yaml(config: GovernorConfig, urdf: str, node: str = '/rate_governor') -> str:
+    """
+    Return the safety configuration as a ROS 2 params file for ``node``.
+
+    It holds every covered parameter (but the empty lists, which read as their defaults: ROS
+    params files cannot type an empty list), ``tuning``, ``urdf_file`` when the URDF came from a
+    file, and ``expected_safety_checksum``: the digest of all of it. A node started from it
+    either has this configuration or refuses to start; ``rms_rate_limit --config FILE --json``
+    prints the same digest when it finds the same URDF.
+
+    :param config: the configuration
+    :param urdf: the URDF's text
+    :param node: the node's fully qualified name
+    """
+    checksum = safety_checksum(config, urdf)
+    values = {name: plain(getattr(config, name)) for name in COVERED}
+    values = {name: value for name, value in values.items() if value != []}
+    values['tuning'] = config.tuning
+    values['expected_safety_checksum'] = checksum
+    if config.robot_description:
+        source = 'robot_description (give the same text to reproduce it)'
+    else:
+        source = config.urdf_file or 'the bundled SRMS URDF'
+        if config.urdf_file:
+            values['urdf_file'] = config.urdf_file
+    head = (f'# Safety configuration of {node} (rms_rate_governor): safety checksum {checksum}\n'
+            f'# tuning {config.tuning}; URDF from {source}, sha256 '
+            f'{hashlib.sha256(urdf.encode("utf-8")).hexdigest()}\n')
+    body = yaml.safe_dump({node: {'ros__parameters': values}}, default_flow_style=None,
+                          sort_keys=True, width=100)
+    return head + body

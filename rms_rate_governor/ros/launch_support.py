@@ -21,8 +21,8 @@ def _true(text: str) -> bool:
     return text.strip().lower() in ('true', '1', 'yes')
 
 
-def governor_overrides(mode: str, use_sim_time: str, urdf: str,
-                       stamped: str = '') -> Dict[str, object]:
+def governor_overrides(mode: str, use_sim_time: str, urdf: str, stamped: str = '',
+                       tuning: str = '') -> Dict[str, object]:
     """
     Return the parameter overrides the launch arguments give the governor.
 
@@ -30,6 +30,7 @@ def governor_overrides(mode: str, use_sim_time: str, urdf: str,
     :param use_sim_time: 'true' or 'false' (any case), or '1' / '0'
     :param urdf: '' (the bundled URDF) or a path
     :param stamped: '' (keep the config file's), or 'true' / 'false'
+    :param tuning: '' (keep the config file's, or the default: locked), 'locked' or 'open'
     """
     overrides: Dict[str, object] = {
         'use_sim_time': _true(use_sim_time),
@@ -41,6 +42,8 @@ def governor_overrides(mode: str, use_sim_time: str, urdf: str,
         overrides['mode'] = mode
     if urdf:
         overrides['urdf_file'] = urdf
+    if tuning:
+        overrides['tuning'] = tuning
     return overrides
 
 
@@ -67,6 +70,7 @@ def governor_topics(namespace: str = '') -> Dict[str, str]:
     ns = _ns(namespace)
     return {'cmd_in': f'{ns}/rate_governor/cmd_in', 'cmd_out': f'{ns}/rate_governor/cmd_out',
             'max_safe_twist': f'{ns}/rate_governor/max_safe_twist',
+            'safety_config': f'{ns}/rate_governor/safety_config',
             'joint_states': f'{ns}/joint_states', 'diagnostics': '/diagnostics'}
 
 
@@ -88,5 +92,6 @@ def replay_arguments(bag: str, output: str, rate: str, namespace: str = '',
         args += ['--remap', f'/joint_states:={topics["joint_states"]}']
     if output:
         args += ['--record', output, '--topics', topics['joint_states'], topics['cmd_in'],
-                 topics['cmd_out'], topics['max_safe_twist'], topics['diagnostics']]
+                 topics['cmd_out'], topics['max_safe_twist'], topics['diagnostics'],
+                 topics['safety_config']]
     return args

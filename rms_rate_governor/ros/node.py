@@ -11,6 +11,12 @@ counted on /diagnostics (``commands_superseded``). So are the commands that neve
 (``commands_dropped``): the oldest of a full ``~/cmd_in`` queue (keep-last) while the node was
 busy, or lost on the way, seen as gaps in the publisher's sequence numbers.
 
+Its safety configuration (docs/security.md): the safety checksum is logged at start and on every
+change and published on /diagnostics; with ``tuning: locked`` every safety parameter is refused
+at run time; an ``expected_safety_checksum`` that differs stops the start-up; each accepted change
+is logged at WARN and published on the latched ``~/safety_config``; with ``single_source`` a
+command gets zero while ``~/cmd_in`` has more than one publisher.
+
 Layer: ros (the node shell; uses the core).
 """
 
@@ -26,6 +32,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
@@ -40,6 +47,7 @@ from ..core.governor import build_governor, ERROR, Governed, JointStateMonitor, 
     STOP_MARGIN_FIELDS, StopMargin, urdf_text, zero
 from ..core.model import ModelError
 from ..core.params import build_config, ParameterError, PARAMETERS, SPECS
+from ..core.safety import COVERED, safety_checksum, safety_yaml, value_text
 from ..core.scene import scene
 
 _TYPES = {
@@ -64,6 +72,11 @@ MARKER_PERIOD = 0.5
 _MARKER_TYPES = {'box': Marker.CUBE, 'arrow': Marker.ARROW, 'sphere': Marker.SPHERE}
 # ~/stop_margin's one dimension: its label lists the fields of data, in order
 STOP_MARGIN_LABEL = ','.join(STOP_MARGIN_FIELDS)
+RCLError = rclpy_implementation.RCLError
+# the output's reason while ~/cmd_in has more than one publisher and single_source is set
+MANY_SOURCES = 'more than one command source: use twist_mux upstream'
+_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def descriptor(spec) -> ParameterDescriptor:
@@ -113,6 +126,14 @@ class RateGovernorNode(Node):
             default = spec.default if spec.default != [] else Parameter.Type(_TYPES[spec.kind])
             self.declare_parameter(spec.name, default, descriptor(spec))
         self.config = build_config(self._current_values())
+        self.urdf = urdf_text(self.config)
+        self.checksum = safety_checksum(self.config, self.urdf)
+        expected = self.config.expected_safety_checksum
+        if expected and expected != self.checksum:
+            raise ParameterError(f'the safety checksum is {self.checksum}, not the '
+                                 f'expected_safety_checksum {expected}: this is not the audited '
+                                 'configuration (rms_rate_limit --config FILE --json prints a '
+                                 "params file's checksum)")
         self.governor = build_governor(self.config)
         self.governor.warm()
         self._last_log = {}
@@ -143,10 +164,12 @@ class RateGovernorNode(Node):
         self.motion_stamp = None
         self.description_pub = None
         if self.config.publish_robot_description:
-            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.description_pub = self.create_publisher(String, 'robot_description', latched)
-            self.description_pub.publish(String(data=urdf_text(self.config)))
+            self.description_pub = self.create_publisher(String, 'robot_description', _LATCHED)
+            self.description_pub.publish(String(data=self.urdf))
+        self.safety_pub = self.create_publisher(String, '~/safety_config', _LATCHED)
+        self._publish_safety_config()
+        # publishers on ~/cmd_in when the last command came (single_source zeroes more than 1)
+        self.sources = 0
         self.joint_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state,
                                                   qos_profile_sensor_data)
@@ -172,6 +195,14 @@ class RateGovernorNode(Node):
             f'governing {list(self.config.joint_names)} of {self.config.base_frame} -> '
             f'{self.config.tool_frame} in {self.config.command_frame}, mode '
             f'{self.config.mode}, {"TwistStamped" if self.config.stamped else "Twist"}')
+        matches = ' (the expected one)' if expected else ''
+        if self.config.tuning == 'locked':
+            tuning = 'tuning locked: no safety parameter can be changed at run time'
+        else:
+            tuning = ('tuning open: safety parameters can be changed at run time, each change '
+                      'logged at WARN and published on ~/safety_config')
+        self.get_logger().info(f'safety checksum {self.checksum}{matches}; {tuning}; '
+                               f'single_source {str(self.config.single_source).lower()}')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -195,6 +226,12 @@ class RateGovernorNode(Node):
             if param.name not in SPECS:
                 return SetParametersResult(successful=False,
                                            reason=f'unknown parameter {param.name!r}')
+            if param.name in COVERED and self.config.tuning == 'locked':
+                reason = (f'{param.name} is a safety parameter and tuning is locked (read-only '
+                          'parameter tuning: locked): start the node with tuning:=open to '
+                          'change safety parameters at run time')
+                self.get_logger().warning(f'rejected parameter change: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
             values[param.name] = SPECS[param.name].default if param.value is None else \
                 param.value
         try:
@@ -216,8 +253,29 @@ class RateGovernorNode(Node):
             self.destroy_timer(self.diag_timer)
             self.diag_timer = self.create_timer(self.config.diagnostic_period,
                                                 self._publish_diagnostics)
-        names = ', '.join(p.name for p in parameters)
-        self.get_logger().info(f'parameters changed: {names}')
+        before, self.checksum = self.checksum, safety_checksum(self.config, self.urdf)
+        names = [p.name for p in parameters]
+        for name in names:
+            if name not in COVERED:
+                continue
+            was, now = value_text(getattr(old, name)), value_text(getattr(self.config, name))
+            if was == now:
+                continue
+            expected = self.config.expected_safety_checksum
+            audited = '' if not expected or expected == self.checksum else \
+                f', not the expected_safety_checksum {expected}'
+            self.get_logger().warning(f'safety parameter {name} changed from {was} to {now}: '
+                                      f'safety checksum {before} -> {self.checksum}{audited}')
+        others = [name for name in names if name not in COVERED]
+        if others:
+            self.get_logger().info(f'parameters changed: {", ".join(others)}')
+        if self.checksum != before:
+            self._publish_safety_config()
+
+    def _publish_safety_config(self) -> None:
+        """Publish the safety parameters and their checksum on ``~/safety_config`` (latched)."""
+        self.safety_pub.publish(String(data=safety_yaml(self.config, self.urdf,
+                                                        self.get_fully_qualified_name())))
 
     def _log_throttled(self, level: str, text: str, key: str = '') -> None:
         """
@@ -261,6 +319,7 @@ class RateGovernorNode(Node):
         :param info: its message info (rclpy's dict: ``publication_sequence_number``...)
         """
         superseded = 0
+        self.sources = self.cmd_sub.get_publisher_count()
         self._count_dropped(info)
         while True:
             taken = self._take_command()
@@ -296,7 +355,7 @@ class RateGovernorNode(Node):
         as usual); with several, their numbers interleave and nothing is counted.
         """
         sequence = info.get('publication_sequence_number') if info else None
-        if not sequence or self.cmd_sub.get_publisher_count() != 1:
+        if not sequence or self.sources != 1:
             self.last_sequence = None
             return
         last, self.last_sequence = self.last_sequence, sequence
@@ -329,7 +388,10 @@ class RateGovernorNode(Node):
         now = clock.nanoseconds * 1e-9
         self.last_command_time = now
         self.timed_out = False
-        if self.config.stamped and msg.header.frame_id and \
+        if self.config.single_source and self.sources > 1:
+            result = zero(ERROR, f'{MANY_SOURCES} ({self.sources} publishers on '
+                                 f'{self.cmd_sub.topic_name})')
+        elif self.config.stamped and msg.header.frame_id and \
                 msg.header.frame_id != self.config.command_frame:
             result = zero(ERROR, f'command in frame {msg.header.frame_id!r}, expected '
                                  f'{self.config.command_frame!r}')
@@ -502,6 +564,11 @@ class RateGovernorNode(Node):
             'step_ms_max': _float(self.step_ms_max),
             'limit': est.limit if est and est.limit else '',
             'motion': 'no joint velocities' if motion is None else motion.reason,
+            'safety_checksum': self.checksum,
+            'expected_safety_checksum': cfg.expected_safety_checksum,
+            'tuning': cfg.tuning,
+            'single_source': str(cfg.single_source).lower(),
+            'command_sources': str(self.sources),
         }
         if motion is not None:
             values.update({f'motion_{name}': _float(value)
@@ -556,6 +623,12 @@ def main(args=None):
                   file=sys.stderr)
         elif isinstance(err, (ParameterError, ModelError)):
             print(f'rate_governor: cannot start: {err}', file=sys.stderr)
+            code = 1
+        elif isinstance(err, RCLError) and 'SECURITY' in str(err).upper():
+            # ROS_SECURITY_ENABLE asked for DDS security and rcl or the DDS could not set it up
+            print(f'rate_governor: cannot start: DDS security was asked for '
+                  f'(ROS_SECURITY_ENABLE=true) but cannot be set up, and the governor does not '
+                  f'run without it (docs/security.md): {err}', file=sys.stderr)
             code = 1
         else:
             raise
