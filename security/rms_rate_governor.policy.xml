@@ -10,8 +10,12 @@
     tuner          may set the governor's parameters (with tuning:=open) and read them;
     monitor        reads what the governor publishes and its parameters, changes nothing.
   Names are for the governor at /rate_governor; under a namespace, prefix every absolute name.
-  test_security_node.py checks that the rate_governor profile grants exactly what the running
-  node uses.
+  Each role's own node answers its parameter and type-description services (the ~/ names, which
+  resolve with the profile's node name: give it the name of the role's node). The operator's
+  twist_mux also reads its input and lock topics: add them to its profile.
+  test_safety_node.py checks that the rate_governor profile grants exactly what the running
+  node uses, that only the tuner may set parameters and only the operator publish cmd_in. No
+  test here runs SROS2 (PyPI's Fast DDS has no security plugins: docs/security.md).
 -->
 <policy version="0.2.0">
   <enclaves>
@@ -49,6 +53,15 @@
     <enclave path="/rms_rate_governor/operator">
       <profiles>
         <profile ns="/" node="twist_mux">
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/get_type_description</service>
+          </services>
           <topics publish="ALLOW">
             <topic>/rate_governor/cmd_in</topic>
             <topic>/parameter_events</topic>
@@ -64,6 +77,15 @@
     <enclave path="/rms_rate_governor/tuner">
       <profiles>
         <profile ns="/" node="tuner">
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/get_type_description</service>
+          </services>
           <services request="ALLOW">
             <service>/rate_governor/describe_parameters</service>
             <service>/rate_governor/get_parameter_types</service>
@@ -87,6 +109,15 @@
     <enclave path="/rms_rate_governor/monitor">
       <profiles>
         <profile ns="/" node="monitor">
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/get_type_description</service>
+          </services>
           <services request="ALLOW">
             <service>/rate_governor/describe_parameters</service>
             <service>/rate_governor/get_parameter_types</service>

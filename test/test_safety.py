@@ -8,9 +8,12 @@ import sys
 
 from helpers import changed_value, checksum_by_hand, REPO
 import pytest
+import rclpy
+from rclpy.parameter import Parameter
 from rms_rate_governor.core.governor import urdf_text
-from rms_rate_governor.core.params import build_config, load_yaml_parameters, PARAMETERS
-from rms_rate_governor.core.safety import COVERED, NOT_COVERED, safety_checksum
+from rms_rate_governor.core.params import build_config, load_yaml_parameters, PARAMETERS, \
+    params_yaml
+from rms_rate_governor.core.safety import COVERED, NOT_COVERED, safety_checksum, safety_yaml
 from rms_rate_governor.tools.rate_limit import main as rate_limit_main
 
 CONFIG = os.path.join(REPO, 'config', 'srms_32k.yaml')
@@ -80,3 +83,65 @@ def test_the_documented_checksums_of_the_bundled_configs():
         assert safety_checksum(cfg, urdf_text(cfg)) == documented, path
     # and the first, independently of the package's serialisation
     assert dict(rows)['config/srms_32k.yaml'] == checksum_by_hand(CONFIG)
+
+
+def rcl_values(path):
+    """Return the parameters rcl's own parser gives a node ``rate_governor`` from ``path``."""
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(path)])
+    try:
+        node = rclpy.create_node('rate_governor', context=ctx,
+                                 automatically_declare_parameters_from_overrides=True)
+        try:
+            return {name: (p.type_, p.value) for name, p in node._parameters.items()}
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_strings_that_look_like_numbers_stay_strings_for_rcl(tmp_path):
+    # rcl types a plain scalar by what it parses as: these would be a double, an integer, a
+    # bool and a double
+    values = {'expected_safety_checksum': '33998e75', 'locked_joint': '01234589',
+              'keepout_names': ['n', '1e5'], 'stop_distance': 1e-6, 'brake_torques': [805.0],
+              'single_source': True}
+    path = tmp_path / 'p.yaml'
+    path.write_text(params_yaml('/rate_governor', values))
+    got = rcl_values(path)
+    T = Parameter.Type
+    assert got['expected_safety_checksum'] == (T.STRING, '33998e75')
+    assert got['locked_joint'] == (T.STRING, '01234589')
+    assert got['keepout_names'] == (T.STRING_ARRAY, ['n', '1e5'])
+    assert got['stop_distance'] == (T.DOUBLE, 1e-6)
+    assert got['brake_torques'] == (T.DOUBLE_ARRAY, [805.0])
+    assert got['single_source'] == (T.BOOL, True)
+    # and this package's reader types them as rcl does
+    assert load_yaml_parameters(str(path)) == values
+
+
+@pytest.mark.parametrize('name', ['srms_32k_berthing.yaml', 'ssrms_20t_berthing.yaml'])
+def test_the_safety_config_read_by_rcl_is_the_configuration(tmp_path, name):
+    cfg = build_config(load_yaml_parameters(os.path.join(REPO, 'config', name)))
+    path = tmp_path / 'safety_config.yaml'
+    path.write_text(safety_yaml(cfg, urdf_text(cfg)))
+    got = rcl_values(path)
+    kinds = {s.name: s.kind for s in PARAMETERS}
+    types = {'double': Parameter.Type.DOUBLE, 'double_array': Parameter.Type.DOUBLE_ARRAY,
+             'string': Parameter.Type.STRING, 'string_array': Parameter.Type.STRING_ARRAY,
+             'bool': Parameter.Type.BOOL}
+    assert all(got[n][0] == types[kinds[n]] for n in got if n in kinds), got
+    again = build_config({n: v for n, (_, v) in got.items() if n in kinds})
+    checksum = safety_checksum(cfg, urdf_text(cfg))
+    assert safety_checksum(again, urdf_text(again)) == checksum
+    assert got['expected_safety_checksum'][1] == checksum
+
+
+def test_a_params_file_is_read_as_rcl_merges_it(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    stop_distance: 1.0\n'
+                    '    stop_angle: 0.1\n'
+                    'rate_governor:\n  ros__parameters:\n    stop_distance: 2.5e-1\n'
+                    '    qos_overrides:\n      /rate_governor/cmd_in:\n        subscription:\n'
+                    '          depth: 5\n')
+    assert load_yaml_parameters(str(path)) == {'stop_distance': 0.25, 'stop_angle': 0.1}

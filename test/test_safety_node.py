@@ -7,7 +7,6 @@ its latched ``~/safety_config``, and a second command source runs in a process o
 
 import os
 import re
-import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ElementTree
@@ -17,6 +16,7 @@ from helpers import changed_value, checksum_by_hand, CONFIG_1, CONFIG_32K, REPO,
 from probe import Probe
 import pytest
 import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -30,6 +30,7 @@ from std_msgs.msg import String
 import yaml
 
 POLICY = os.path.join(REPO, 'security', 'rms_rate_governor.policy.xml')
+NodeNameNonExistentError = rclpy_implementation.NodeNameNonExistentError
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # the read-only safety parameters: rclpy refuses them before the node's own check
@@ -65,8 +66,7 @@ class Governor:
         assert self.client.wait_for_services(30.0), self.text()
 
     def text(self):
-        with open(self.log, encoding='utf-8') as stream:
-            return stream.read()
+        return read(self.log)
 
     def call(self, future, timeout=20.0):
         """Spin until ``future`` is done and return its result."""
@@ -99,6 +99,12 @@ class Governor:
         assert code == 0, self.text()
 
 
+def read(path):
+    """Return a log's text."""
+    with open(path, encoding='utf-8') as stream:
+        return stream.read()
+
+
 def ended(proc, log, timeout=120.0):
     """Wait for a process that should end by itself; return its exit code and its log."""
     try:
@@ -106,8 +112,7 @@ def ended(proc, log, timeout=120.0):
     finally:
         if proc.poll() is None:
             proc.kill()
-    with open(log, encoding='utf-8') as stream:
-        return code, stream.read()
+    return code, read(log)
 
 
 @pytest.fixture(scope='module')
@@ -129,8 +134,10 @@ def locked(expected):
 
 @pytest.fixture(scope='module')
 def tunable():
-    # a domain of its own: the locked governor of the other tests runs meanwhile
-    gov = Governor('tuning:=open', domain=101 + int(os.environ['ROS_DOMAIN_ID']))
+    # a domain of its own (1 to 100, as conftest's): the locked governor of the other tests
+    # runs meanwhile
+    domain = int(os.environ['ROS_DOMAIN_ID'])
+    gov = Governor('tuning:=open', domain=domain + 50 if domain <= 50 else domain - 50)
     try:
         yield gov
     finally:
@@ -242,10 +249,11 @@ def test_a_second_command_source_gets_zero_until_one_remains(locked):
     probe = locked.probe
     probe.q = list(CONFIG_1)
     assert probe.wait_governing(values=(0.5, 0, 0, 0, 0, 0)), locked.text()
-    second = subprocess.Popen([sys.executable, os.path.join(REPO, 'test', 'second_source.py')],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    second, second_log = start_process([sys.executable,
+                                        os.path.join(REPO, 'test', 'second_source.py')])
     try:
-        assert second.stdout.readline().strip() == 'matched'
+        assert probe.wait_for(lambda: 'matched' in read(second_log).split(), 30.0), \
+            read(second_log)
 
         def refused():
             probe.command((0.5, 0, 0, 0, 0, 0))
@@ -262,13 +270,13 @@ def test_a_second_command_source_gets_zero_until_one_remains(locked):
             probe.command((0.5, 0, 0, 0, 0, 0))
             probe.spin_for(0.1)
         answers = [o[1] for o in probe.outputs[since:]]
-        assert len(answers) >= 40, len(answers)
+        # some answers at least (commands that come while one is governed are superseded)
+        assert len(answers) >= 10, len(answers)
         assert all(a == (0.0,) * 6 for a in answers), [a for a in answers if any(a)][:3]
         assert 'output zeroed: more than one command source: use twist_mux upstream (2 ' \
                'publishers on /rate_governor/cmd_in)' in locked.text()
     finally:
-        second.send_signal(2)
-        assert second.wait(timeout=30) == 0
+        assert stop_process(second, timeout=30.0) == 0, read(second_log)
     # one source again: governed again
     assert probe.wait_governing(timeout=20.0, values=(0.5, 0, 0, 0, 0, 0)), locked.text()
     assert probe.wait_for(lambda: probe.diagnostics[-1][3]['command_sources'] == '1', 5.0)
@@ -291,14 +299,24 @@ def test_the_policy_grants_the_governor_what_it_uses_and_tuning_to_the_tuner(loc
     node = locked.probe.node
 
     def graph():
-        return ({t for t, _ in node.get_publisher_names_and_types_by_node('rate_governor', '/')},
-                {t for t, _ in node.get_subscriber_names_and_types_by_node('rate_governor', '/')},
-                {t for t, _ in node.get_service_names_and_types_by_node('rate_governor', '/')})
+        # what the governor's participant announced of its node so far (nothing until then)
+        try:
+            return ({t for t, _ in node.get_publisher_names_and_types_by_node('rate_governor',
+                                                                              '/')},
+                    {t for t, _ in node.get_subscriber_names_and_types_by_node('rate_governor',
+                                                                               '/')},
+                    {t for t, _ in node.get_service_names_and_types_by_node('rate_governor',
+                                                                            '/')})
+        except NodeNameNonExistentError:
+            return set(), set(), set()
 
-    assert locked.probe.wait_for(lambda: '/rate_governor/safety_config' in graph()[0], 10.0)
-    publishes, subscribes, services = graph()
     grants = _profile(policy, '/rms_rate_governor/rate_governor')
     # robot_description with publish_robot_description, /clock with use_sim_time
+    wanted = (grants['publish'] - {'/robot_description'}, grants['subscribe'] - {'/clock'},
+              grants['reply'])
+    # the node's announcement grows as it creates its endpoints: wait for all of it
+    locked.probe.wait_for(lambda: graph() == wanted, 10.0)
+    publishes, subscribes, services = graph()
     assert publishes <= grants['publish'] and grants['publish'] - publishes == \
         {'/robot_description'}
     assert subscribes <= grants['subscribe'] and grants['subscribe'] - subscribes == {'/clock'}
@@ -320,19 +338,29 @@ ENCLAVE_FILES = ('identity_ca.cert.pem', 'cert.pem', 'key.pem', 'permissions_ca.
 def test_asked_for_dds_security_it_runs_with_it_or_not_at_all(tmp_path):
     # PyPI's Fast DDS is built without the security plugins (docs/security.md): asked for
     # security, with an enclave's files there (never read: the build stops before) or not,
-    # the governor exits 1 and says why instead of running unprotected
+    # the governor exits 1 and says why instead of running unprotected; and it refuses the
+    # Permissive strategy, which would run it unprotected without an enclave
     keystore = tmp_path / 'keystore'
     enclave = keystore / 'enclaves' / 'rms_rate_governor' / 'rate_governor'
     enclave.mkdir(parents=True)
     for name in ENCLAVE_FILES:
         (enclave / name).write_text('not read by a Fast DDS without security plugins\n')
     runs = []
-    for path in ('/rms_rate_governor/rate_governor', '/rms_rate_governor/missing'):
-        env = dict(os.environ, ROS_SECURITY_ENABLE='true', ROS_SECURITY_STRATEGY='Enforce',
+    cases = (('/rms_rate_governor/rate_governor', 'Enforce', "doesn't have the security"),
+             ('/rms_rate_governor/missing', 'Enforce', 'does not exist'),
+             ('/rms_rate_governor/missing', 'Permissive', 'set it to Enforce'))
+    for path, strategy, _ in cases:
+        env = dict(os.environ, ROS_SECURITY_ENABLE='true', ROS_SECURITY_STRATEGY=strategy,
                    ROS_SECURITY_KEYSTORE=str(keystore))
         runs.append(start_process(governor_argv() + ['--enclave', path], env=env))
-    for run, why in zip(runs, ("doesn't have the security libraries", 'does not exist')):
+    texts = []
+    for run, (_, _, why) in zip(runs, cases):
         code, text = ended(*run)
+        texts.append(text)
         assert code == 1, text
         assert 'rate_governor: cannot start: DDS security was asked for' in text, text
+    if "doesn't have the security libraries" not in texts[0]:
+        pytest.skip('this Fast DDS has the security plugins: the end-to-end SROS2 test (a '
+                    'keystore, enclaves, a publisher without permission) is not written yet')
+    for text, (_, _, why) in zip(texts, cases):
         assert why in text, text

@@ -36,7 +36,7 @@ _PLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 _RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 # a latched topic (~/safety_config, robot_description) is recorded as ros2 bag record does:
 # transient local, so the message published before the recording started reaches it too
-_LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+_LATCHED_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -181,6 +181,8 @@ def replay(bag: str, rate: float = 1.0, clock: bool = True, clock_hz: float = 10
             spin_thread = threading.Thread(target=_spin, args=(executor, stop), daemon=True)
             spin_thread.start()
         _wait_for_matches(player, pubs, topics, deadline)
+        if recorder is not None:
+            _wait_for_latched(recorder, deadline)
         time.sleep(0.2)
         log(f'playing {bag} ({sum(n for *_, n in played)} messages) at rate {rate:g}')
         bag_clock.start()
@@ -280,6 +282,18 @@ def _wait_for_types(node: Node, topics: Sequence[str], deadline: float) -> Dict[
         if time.monotonic() > deadline:
             missing = sorted(set(topics) - set(types))
             raise TimeoutError(f'no publisher of {missing} appeared')
+        time.sleep(0.05)
+
+
+def _wait_for_latched(recorder: Recorder, deadline: float) -> None:
+    # the state in force when the recording began is in the bag before the first message played
+    while True:
+        with recorder.lock:
+            missing = sorted(t for t in recorder.latched if recorder.counts[t] == 0)
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'latched topics whose message never came: {missing}')
         time.sleep(0.05)
 
 

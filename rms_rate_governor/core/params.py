@@ -554,11 +554,32 @@ def without_zones(values: Mapping[str, Any]) -> Dict[str, Any]:
     return out
 
 
+# Parameters every rclpy node has, which a params file may set and the contract does not hold
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+# rcl reads a plain scalar with strtod, so 1e-6 and 1.5e3 are doubles; PyYAML's YAML 1.1 float
+# needs a dot and a signed exponent and would give these strings
+_EXPONENT_FLOAT = re.compile(r'^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$')
+
+
+def _ros_loader():
+    """Return a PyYAML loader that types numbers as rcl's parser does."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver('tag:yaml.org,2002:float', _EXPONENT_FLOAT,
+                                 list('-+0123456789.'))
+    return Loader
+
+
 def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[str, Any]:
     """
-    Read ``node_name: ros__parameters:`` from a ROS 2 parameter file.
+    Read the parameters a ROS 2 parameter file gives the node ``node_name``.
 
-    Accepts the node name with or without a leading namespace (``/**`` and ``/ns/node`` too).
+    As rcl does: the ``/**`` sections first, then those naming the node (with or without a
+    namespace), later values over earlier ones; numbers typed as rcl types them. rclpy's own
+    parameters (``use_sim_time``, ``qos_overrides``...) are left out: they are not the contract's.
 
     :param path: YAML file path
     :param node_name: the node's name
@@ -568,15 +589,49 @@ def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[st
 
     try:
         with open(path, encoding='utf-8') as stream:
-            doc = yaml.safe_load(stream) or {}
+            doc = yaml.load(stream, Loader=_ros_loader()) or {}
     except (OSError, yaml.YAMLError) as err:
         raise ParameterError(f'cannot read {path!r}: {err}') from err
-    for key, section in doc.items():
-        leaf = str(key).rstrip('/').split('/')[-1]
-        if leaf in (node_name, '**') and isinstance(section, dict) \
-                and 'ros__parameters' in section:
-            return dict(section['ros__parameters'] or {})
-    raise ParameterError(f'{path!r} has no "{node_name}: ros__parameters:" section')
+    sections = [(str(key).rstrip('/').split('/')[-1], section) for key, section in doc.items()
+                if isinstance(section, dict) and 'ros__parameters' in section]
+    found = [section for leaf, section in sections if leaf == '**'] + \
+        [section for leaf, section in sections if leaf == node_name]
+    if not found:
+        raise ParameterError(f'{path!r} has no "{node_name}: ros__parameters:" section')
+    values: Dict[str, Any] = {}
+    for section in found:
+        values.update(section['ros__parameters'] or {})
+    return {name: value for name, value in values.items()
+            if name not in RCLPY_PARAMETERS and name != 'qos_overrides'}
+
+
+class _Key(str):
+    """A mapping key of :func:`params_yaml`: written plain."""
+
+
+def params_yaml(node: str, values: Mapping[str, Any]) -> str:
+    """
+    Return a ROS 2 params file giving ``values`` to the node ``node``, as rcl reads them back.
+
+    Every string value is single-quoted: rcl types a plain scalar by what it parses as (a
+    checksum such as ``33998e75`` would be a double, ``01234589`` an integer, ``n`` a bool), and
+    a quoted one is a string. Doubles keep their dot or exponent, so they stay doubles.
+
+    :param node: the node's fully qualified name
+    :param values: parameter name -> value (plain Python: lists, floats, bools, strings)
+    """
+    import yaml
+
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    Dumper.add_representer(str, lambda dumper, text: dumper.represent_scalar(
+        'tag:yaml.org,2002:str', text, style="'"))
+    Dumper.add_representer(_Key, lambda dumper, text: dumper.represent_scalar(
+        'tag:yaml.org,2002:str', str(text)))
+    section = {_Key(name): values[name] for name in sorted(values)}
+    doc = {_Key(node): {_Key('ros__parameters'): section}}
+    return yaml.dump(doc, Dumper=Dumper, default_flow_style=None, sort_keys=False, width=100)
 
 
 # The parameters a user sets first, in the README's short table (the full one is

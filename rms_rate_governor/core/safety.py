@@ -29,9 +29,8 @@ import json
 from typing import Any, List
 
 import numpy as np
-import yaml
 
-from .params import GovernorConfig, NOT_SAFETY, PARAMETERS
+from .params import GovernorConfig, NOT_SAFETY, PARAMETERS, params_yaml
 
 NOT_COVERED = NOT_SAFETY
 COVERED = tuple(sorted(spec.name for spec in PARAMETERS if spec.name not in NOT_COVERED))
@@ -107,6 +106,4 @@ def safety_yaml(config: GovernorConfig, urdf: str, node: str = '/rate_governor')
     head = (f'# Safety configuration of {node} (rms_rate_governor): safety checksum {checksum}\n'
             f'# tuning {config.tuning}; URDF from {source}, sha256 '
             f'{hashlib.sha256(urdf.encode("utf-8")).hexdigest()}\n')
-    body = yaml.safe_dump({node: {'ros__parameters': values}}, default_flow_style=None,
-                          sort_keys=True, width=100)
-    return head + body
+    return head + params_yaml(node, values)

@@ -22,6 +22,7 @@ Layer: ros (the node shell; uses the core).
 
 import gc
 import math
+import os
 import sys
 import time
 
@@ -31,7 +32,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -568,7 +569,7 @@ class RateGovernorNode(Node):
             'expected_safety_checksum': cfg.expected_safety_checksum,
             'tuning': cfg.tuning,
             'single_source': str(cfg.single_source).lower(),
-            'command_sources': str(self.sources),
+            'command_sources': str(self.cmd_sub.get_publisher_count()),
         }
         if motion is not None:
             values.update({f'motion_{name}': _float(value)
@@ -608,6 +609,15 @@ def main(args=None):
         signals.install()
     node = None
     code = 0
+    secured = os.environ.get('ROS_SECURITY_ENABLE', '').lower() == 'true'
+    if secured and os.environ.get('ROS_SECURITY_STRATEGY', '') != 'Enforce':
+        # Permissive runs without security when the enclave is missing: this node runs under
+        # security or not at all
+        print('rate_governor: cannot start: DDS security was asked for (ROS_SECURITY_ENABLE='
+              f'true) with ROS_SECURITY_STRATEGY={os.environ.get("ROS_SECURITY_STRATEGY", "")!r}'
+              ', which runs without security when the enclave is missing: set it to Enforce '
+              '(docs/security.md)', file=sys.stderr)
+        return 1
     try:
         signals.init(args=args)
         node = RateGovernorNode()
@@ -621,10 +631,11 @@ def main(args=None):
         if interrupted:
             print(f'rate_governor: {signals.received()[0]} during start-up: stopping',
                   file=sys.stderr)
-        elif isinstance(err, (ParameterError, ModelError)):
+        elif isinstance(err, (ParameterError, ModelError, ParameterException)):
+            # ParameterException: an override of the wrong type (rclpy's check)
             print(f'rate_governor: cannot start: {err}', file=sys.stderr)
             code = 1
-        elif isinstance(err, RCLError) and 'SECURITY' in str(err).upper():
+        elif isinstance(err, RCLError) and secured:
             # ROS_SECURITY_ENABLE asked for DDS security and rcl or the DDS could not set it up
             print(f'rate_governor: cannot start: DDS security was asked for '
                   f'(ROS_SECURITY_ENABLE=true) but cannot be set up, and the governor does not '
