@@ -73,12 +73,24 @@ def _one_joint(tau, inertia_payload):
     return chain, chain.bodies(base, payload), np.array([tau])
 
 
+def frozen(springs):
+    """
+    Return ``springs`` read-only, as the governor passes them (``GovernorConfig.springs``).
+
+    numba compiles a kernel once per argument type, and a read-only array is another type: a
+    writable one here would test a second machine code of the whole stop kernel, not the
+    governor's, and compile it for about 70 s in a fresh clone.
+    """
+    springs.setflags(write=False)
+    return springs
+
+
 def test_one_joint_stops_as_by_hand():
     # I qddot = -tau: stops after I w / tau, having turned I w^2 / (2 tau); I = 0.1 (link) + 4.9
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate = 0.3
     distance, angle, time, events, status, _, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros((3, 1)),
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, frozen(np.zeros((3, 1))),
         stop_kernel.StopSettings(0.0, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf),
         stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED and events == 1
@@ -127,7 +139,7 @@ def test_brake_delay_coasts_then_stops():
     chain, bodies, tau = _one_joint(20.0, 4.9)
     rate, delay = 0.3, 0.5
     _, angle, time, _, status, _, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.zeros((3, 1)),
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, frozen(np.zeros((3, 1))),
         stop_kernel.StopSettings(delay, 1.0, 1e-8, 1.0, 10000, math.inf, math.inf),
         stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED
@@ -144,7 +156,8 @@ def test_a_spring_adds_its_wind_up_at_the_slip_torque_to_the_rigid_stop():
     k, rate = 2000.0, 0.3
     rigid = 5.0 * rate ** 2 / 40.0
     _, angle, time, _, status, _, _ = stop_kernel.braked_stop(
-        chain.chain, bodies, np.zeros(1), np.array([rate]), tau, np.array([[k], [0.0], [0.0]]),
+        chain.chain, bodies, np.zeros(1), np.array([rate]), tau,
+        frozen(np.array([[k], [0.0], [0.0]])),
         stop_kernel.StopSettings(0.0, 1.0, 1e-9, 1.0, 200000, math.inf, math.inf),
         stop_kernel.NO_ZONES)
     assert status == stop_kernel.STOPPED
@@ -156,7 +169,7 @@ def _one_joint_stop(tau, springs, rate, armature=0.0, tol=1e-9):
     bodies = bodies._replace(armature=np.array([armature]))
     return stop_kernel.braked_stop(
         chain.chain, bodies, np.zeros(1), np.array([rate]), np.array([tau]),
-        np.array(springs, dtype=float).reshape(3, 1),
+        frozen(np.array(springs, dtype=float).reshape(3, 1)),
         stop_kernel.StopSettings(0.0, 1.0, tol, 1.0, 200000, math.inf, math.inf),
         stop_kernel.NO_ZONES)
 

@@ -6,6 +6,7 @@ colcon, ament_package and the setup scripts come from PyPI here (``colcon-common
 """
 
 import os
+import pathlib
 import shutil
 import subprocess
 import sys
@@ -42,7 +43,26 @@ def workspace(tmp_path_factory):
                            cwd=ws, env=env, capture_output=True, text=True, timeout=600,
                            check=False)
     assert built.returncode == 0, built.stdout + built.stderr
+    share_compiled_kernels(ws)
     return ws, env, listed.stdout
+
+
+def share_compiled_kernels(ws):
+    """
+    Copy the source tree's compiled kernels (numba's cache) next to the install's copies.
+
+    numba keeps each kernel's machine code beside its source file and takes it only while that
+    file has the modification time and size it was compiled from; colcon copies the sources
+    with their times, so the install's warm-up (below) loads what ``make venv`` compiled instead
+    of compiling all of it again (about 100 s). If the stamps differ it compiles, as before.
+    """
+    tree = os.path.join(REPO, 'rms_rate_governor')
+    installed = next((ws / 'install').rglob('rms_rate_governor/core/kernels.py')).parent.parent
+    for cache in pathlib.Path(tree).rglob('__pycache__'):
+        target = installed / cache.relative_to(tree)
+        for compiled in list(cache.glob('*.nbi')) + list(cache.glob('*.nbc')):
+            target.mkdir(exist_ok=True)
+            shutil.copy2(compiled, target / compiled.name)
 
 
 def sourced(ws, command):
@@ -80,14 +100,13 @@ def test_installed_rate_governor_governs(workspace):
     # A fresh colcon install has no compiled kernels, and the node compiles them before it
     # subscribes: 40 s on an idle 2-core VM, over 300 s beside two campaigns, so no deadline on
     # the connection could tell a slow compile from a node that never subscribes. They are
-    # compiled first into the install, as `make venv` does for the venv (its own process, run
-    # to completion), and the wait is then for discovery alone.
+    # warmed first in the install, as `make venv` does for the venv (its own process, run to
+    # completion; it loads the tree's, share_compiled_kernels), and the wait is then for
+    # discovery alone.
     warm = subprocess.run(sourced(ws, f'{sys.executable} -m rms_rate_governor.core.warm'),
                           cwd=ws, env=env, capture_output=True, text=True, timeout=3600,
                           check=False)
     assert warm.returncode == 0, warm.stdout + warm.stderr
-    # cached in the install itself, where the node's imports look (not the source tree's)
-    assert list((ws / 'install').rglob('kernels.prepare-*.nbi')), warm.stdout
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
     proc, log = start_process(sourced(ws, f'{node} --ros-args --params-file {config}'), env=env)
