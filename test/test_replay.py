@@ -22,11 +22,11 @@ from rclpy.parameter_client import AsyncParameterClient
 from replay_checks import change_effect, diagnostics_stamped, diagnostics_values, matches, \
     mode_law_violations, pairs, recomputed_safe
 from rms_rate_governor.bags import generate as bag_gen
-from rms_rate_governor.bags.report import analyse, command_pairs, config_checksum, load
+from rms_rate_governor.bags.report import analyse, command_pairs, load
 from rms_rate_governor.bags.report import main as report_main
 from rms_rate_governor.core.governor import build_governor, urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
-from rms_rate_governor.core.safety import safety_checksum
+from rms_rate_governor.core.safety import files_checksum, safety_checksum
 from rms_rate_governor.ros.launch_support import replay_arguments
 from rosgraph_msgs.msg import Clock
 
@@ -200,7 +200,7 @@ def test_the_bag_records_which_limits_governed_each_command(session_full, tmp_pa
     # each message is a params file with its own digest
     for k, (_, checksum, text) in enumerate(configs):
         (tmp_path / f'{k}.yaml').write_text(text)
-        assert config_checksum(str(tmp_path / f'{k}.yaml')) == checksum
+        assert files_checksum([str(tmp_path / f'{k}.yaml')]) == checksum
     assert report_main([data['path'], '--config', CONFIG_32K]) == 0
 
 

@@ -20,10 +20,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rms_rate_governor.bags.report import config_checksum
 from rms_rate_governor.core.governor import urdf_text
 from rms_rate_governor.core.params import build_config, load_yaml_parameters
-from rms_rate_governor.core.safety import COVERED, safety_checksum
+from rms_rate_governor.core.safety import COVERED, files_checksum, safety_checksum
 from rms_rate_governor.ros.node import MANY_SOURCES
 from rms_rate_governor.tools.rate_limit import main as rate_limit_main
 from std_msgs.msg import String
@@ -166,7 +165,7 @@ def test_the_checksum_is_logged_published_and_latched(locked, expected, tmp_path
     record.write_text(got[0])
     section = yaml.safe_load(got[0])['/rate_governor']['ros__parameters']
     assert section['expected_safety_checksum'] == expected and section['tuning'] == 'locked'
-    assert config_checksum(str(record)) == expected
+    assert files_checksum([str(record)]) == expected
     assert rate_limit_main(['--config', str(record), '--joints', '-90', '90', '-71', '0', '0',
                             '0', '--degrees', '--json']) == 0
     assert yaml.safe_load(capsys.readouterr().out)['safety_checksum'] == expected

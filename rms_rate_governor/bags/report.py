@@ -28,7 +28,7 @@ from .session import AXIS_NAMES
 from ..core.braked_stop import FloatingChain
 from ..core.governor import build_governor, urdf_text
 from ..core.params import build_config, load_yaml_parameters, ParameterError
-from ..core.safety import safety_checksum
+from ..core.safety import files_checksum
 from ..core.scene import box_points, zone_distances
 
 # An output more than this much faster than its safe speed counts as above it.
@@ -108,12 +108,6 @@ def _checksum_of(text: str) -> str:
         return str(section['expected_safety_checksum'])
     except (yaml.YAMLError, AttributeError, StopIteration, KeyError, TypeError):
         return '?'
-
-
-def config_checksum(config_path: str) -> str:
-    """Return the safety checksum of a params file (with the URDF it names)."""
-    cfg = build_config(load_yaml_parameters(config_path))
-    return safety_checksum(cfg, urdf_text(cfg))
 
 
 def _stamp_ns(stamp) -> int:
@@ -375,7 +369,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         data = load(args.bag)
         clear = clearance(data, args.config) if args.config else None
-        checksum = config_checksum(args.config) if args.config else None
+        checksum = files_checksum([args.config]) if args.config else None
     except (ValueError, FileNotFoundError, ParameterError) as err:
         print(f'rms_bag_report: {err}', file=sys.stderr)
         return 2

@@ -605,6 +605,20 @@ def load_yaml_parameters(path: str, node_name: str = 'rate_governor') -> Dict[st
             if name not in RCLPY_PARAMETERS and name != 'qos_overrides'}
 
 
+def load_yaml_files(paths: Sequence[str], node_name: str = 'rate_governor') -> Dict[str, Any]:
+    """
+    Read several ROS 2 parameter files as ROS takes several ``--params-file``: later over earlier.
+
+    :param paths: the files, in order
+    :param node_name: the node's name
+    :raises ParameterError: when a file has no parameters for the node
+    """
+    values: Dict[str, Any] = {}
+    for path in paths:
+        values.update(load_yaml_parameters(path, node_name))
+    return values
+
+
 class _Key(str):
     """A mapping key of :func:`params_yaml`: written plain."""
 

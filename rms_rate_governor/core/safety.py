@@ -26,11 +26,13 @@ Layer: core (numpy, numba, pinocchio; no ROS).
 
 import hashlib
 import json
-from typing import Any, List
+from typing import Any, List, Sequence
 
 import numpy as np
 
-from .params import GovernorConfig, NOT_SAFETY, PARAMETERS, params_yaml
+from .governor import urdf_text
+from .params import build_config, GovernorConfig, load_yaml_files, NOT_SAFETY, PARAMETERS, \
+    params_yaml
 
 NOT_COVERED = NOT_SAFETY
 COVERED = tuple(sorted(spec.name for spec in PARAMETERS if spec.name not in NOT_COVERED))
@@ -62,6 +64,17 @@ def canonical_text(config: GovernorConfig, urdf: str) -> str:
 def safety_checksum(config: GovernorConfig, urdf: str) -> str:
     """Return the first 8 hex digits of the SHA-256 of :func:`canonical_text`."""
     return hashlib.sha256(canonical_text(config, urdf).encode('utf-8')).hexdigest()[:8]
+
+
+def files_checksum(paths: Sequence[str]) -> str:
+    """
+    Return the safety checksum of parameter files, later ones over earlier, with their URDF.
+
+    :raises ParameterError: when the files do not give a valid configuration
+    :raises rms_rate_governor.core.model.ModelError: when the URDF they name cannot be read
+    """
+    config = build_config(load_yaml_files(paths))
+    return safety_checksum(config, urdf_text(config))
 
 
 def plain(value: Any) -> Any:

@@ -256,15 +256,15 @@ class RateGovernorNode(Node):
                                                 self._publish_diagnostics)
         before, self.checksum = self.checksum, safety_checksum(self.config, self.urdf)
         names = [p.name for p in parameters]
+        expected = self.config.expected_safety_checksum
+        audited = '' if not expected or expected == self.checksum else \
+            f', not the expected_safety_checksum {expected}'
         for name in names:
             if name not in COVERED:
                 continue
             was, now = value_text(getattr(old, name)), value_text(getattr(self.config, name))
             if was == now:
                 continue
-            expected = self.config.expected_safety_checksum
-            audited = '' if not expected or expected == self.checksum else \
-                f', not the expected_safety_checksum {expected}'
             self.get_logger().warning(f'safety parameter {name} changed from {was} to {now}: '
                                       f'safety checksum {before} -> {self.checksum}{audited}')
         others = [name for name in names if name not in COVERED]

@@ -18,13 +18,13 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from ..core.governor import build_governor, Governor, urdf_text
+from ..core.governor import build_governor, Governor
 from ..core.model import ModelError
 from ..core.paper_tables import PAPER_CONFIGS, PAPER_NEW, PAYLOADS
-from ..core.params import build_config, ESTIMATORS, FT, load_yaml_parameters, ParameterError, \
+from ..core.params import build_config, ESTIMATORS, FT, load_yaml_files, ParameterError, \
     without_zones
 from ..core.resources import data_path
-from ..core.safety import safety_checksum
+from ..core.safety import files_checksum
 
 AXES = ('x', 'y', 'z')
 ROT_LABELS = ('roll', 'pitch', 'yaw')
@@ -275,18 +275,15 @@ def plot_path_problem(path: str) -> str:
     return ''
 
 
-def file_values(config_path) -> Dict[str, object]:
+def config_paths(config_path) -> List[str]:
     """
-    Return the parameter values of parameter files, later ones overriding earlier ones.
+    Return the parameter files to read, in order.
 
     :param config_path: a file, a list of files (as ROS takes several ``--params-file``), or
         None: the bundled 32K SRMS file
     """
     paths = [config_path] if isinstance(config_path, str) else list(config_path or [])
-    values = {}
-    for path in paths or [data_path('config', 'srms_32k.yaml')]:
-        values.update(load_yaml_parameters(path))
-    return values
+    return paths or [data_path('config', 'srms_32k.yaml')]
 
 
 def load_governor(config_path, estimator: Optional[str] = None) -> Governor:
@@ -297,23 +294,13 @@ def load_governor(config_path, estimator: Optional[str] = None) -> Governor:
         (as ROS takes several ``--params-file``), or None
     :param estimator: the estimator to use instead of the file's
     """
-    values = file_values(config_path)
+    values = load_yaml_files(config_paths(config_path))
     if estimator:
         values['estimator'] = estimator
     if values.get('estimator') == 'paper':
         # the paper's estimator predicts no path: the file's keep-out zones cannot apply
         values = without_zones(values)
     return build_governor(build_config(values))
-
-
-def files_checksum(config_path) -> str:
-    """
-    Return the safety checksum of parameter files as given (before ``--estimator``).
-
-    :param config_path: as :func:`load_governor` takes it
-    """
-    cfg = build_config(file_values(config_path))
-    return safety_checksum(cfg, urdf_text(cfg))
 
 
 def format_table(table: Dict[str, object]) -> str:
@@ -418,7 +405,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             parser.error(f'--joints has {len(q)} values but the arm has {governor.arm.n} '
                          f'joints {list(governor.arm.joint_names)}')
         table = axis_table(governor, q)
-        table['safety_checksum'] = files_checksum(args.config)
+        # of the files as given (before --estimator)
+        table['safety_checksum'] = files_checksum(config_paths(args.config))
         if args.plot is not None:
             speed_map = safe_speed_map(governor, q, args.plot_resolution)
             summary = map_summary(speed_map, governor)
