@@ -239,6 +239,13 @@ def _set_inertial(body, mass: float, com, inertia: np.ndarray) -> None:
     body.explicitinertial = True
 
 
+def _measured_limits(distance_limit: float, angle_limit: float,
+                     measure: str) -> Tuple[float, float]:
+    """Return the limits a run is judged against: inf for the one ``measure`` leaves out."""
+    return (distance_limit if measure != 'angle' else math.inf,
+            angle_limit if measure != 'distance' else math.inf)
+
+
 class BrakeSim:
     """
     A MuJoCo model of base, arm and payload with braked joints.
@@ -661,8 +668,7 @@ class BrakeSim:
 
         :param measure: ``distance``, ``angle`` or ``both``
         """
-        limits = (distance_limit if measure != 'angle' else math.inf,
-                  angle_limit if measure != 'distance' else math.inf)
+        limits = _measured_limits(distance_limit, angle_limit, measure)
         first, result = self._ratio_of(self.run(q, twist, limits=limits), distance_limit,
                                        angle_limit, measure)
         if self.springs is not None or self.options.step_tolerance <= 0.0:
@@ -709,8 +715,7 @@ class BrakeSim:
         # finest if none was)
         sim = self.at_step(first.adequate_timestep or first.timestep)
 
-        limits = (distance_limit if measure != 'angle' else math.inf,
-                  angle_limit if measure != 'distance' else math.inf)
+        limits = _measured_limits(distance_limit, angle_limit, measure)
 
         def ratio_at(speed):
             return sim._ratio_of(sim.run(q, speed * direction, limits=limits), distance_limit,

@@ -250,8 +250,8 @@ def plot_safe_speed(speed_map: Dict[str, object], summary: Dict[str, object], pa
 
 def plot_title(config_path, governor: Governor, q: Sequence[float]) -> str:
     """Return the title of the picture: the arm's file, the pose, the payload, the estimator."""
-    paths = [config_path] if isinstance(config_path, str) else list(config_path or [])
-    arm = ' + '.join(os.path.basename(p) for p in paths) or 'srms_32k.yaml (default)'
+    arm = ' + '.join(os.path.basename(p) for p in config_paths(config_path)) + (
+        '' if config_path else ' (default)')
     cfg = governor.config
     pose = ', '.join(f'{math.degrees(x):g}' for x in q)
     return (f'{arm}: the safe speed over every direction ({cfg.estimator} estimator, before '
